@@ -34,7 +34,15 @@ from .layout import (
     write_frame,
 )
 from .materials import Material
-from .raycast import DEFAULT_CAMERA, Body, Camera, RayHits, cast_rays, pixel_rays
+from .raycast import (
+    DEFAULT_CAMERA,
+    Body,
+    Camera,
+    MeshIntersector,
+    RayHits,
+    cast_rays,
+    pixel_rays,
+)
 from .simulator import (
     Frame,
     Scene,
@@ -72,6 +80,7 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "SimulatedPolarDataset",
+    "MeshIntersector",
     "cast_rays",
     "corner_normals",
     "decode_nocs",

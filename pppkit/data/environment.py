@@ -318,8 +318,8 @@ class ProceduralTexture:
                     )
         return out.reshape(p.shape[:-1]).astype(np.float32)
 
-    def __call__(self, points: np.ndarray) -> np.ndarray:
-        """Albedo ``(..., 3)`` at ``points (..., D)`` (float32)."""
+    def pattern(self, points: np.ndarray) -> np.ndarray:
+        """Mixing weight of ``color_b`` ``(...)`` in [0, 1] at ``points (..., D)`` (float32)."""
         p = np.asarray(points, dtype=np.float32)
         if self.kind == "stripes":
             m = 0.5 + 0.5 * np.sign(
@@ -350,8 +350,16 @@ class ProceduralTexture:
             m = 0.5 + 0.5 * np.sin(along + 6 * self._noise(p))
         else:
             m = self._noise(p)
-        m = m[..., None].astype(np.float32)
-        return self.color_a + (self.color_b - self.color_a) * m
+        return np.asarray(m, dtype=np.float32)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Albedo ``(..., 3)`` at ``points (..., D)`` (float32)."""
+        return self.color_a + (self.color_b - self.color_a) * self.pattern(points)[..., None]
+
+    def image(self, points: np.ndarray) -> np.ndarray:
+        """Albedo channel-first ``(3, H, W)`` at ``points (H, W, D)`` (float32)."""
+        m = self.pattern(points)
+        return self.color_a[:, None, None] + (self.color_b - self.color_a)[:, None, None] * m
 
 
 def sample_texture(

@@ -63,13 +63,17 @@ __all__ = [
 
 ANGLE_SUFFIXES = ("0", "45", "90", "135")
 DEPTH_SCALE = 0.1  # mm per depth unit (BOP convention: depth_mm = value * depth_scale)
-# fast lossless PNG: zlib level 1 with the "sub" row filter (about 1.5x faster than the default
-# adaptive filters at ~5 % larger files)
-_PNG_PARAMS = [
+# Lossless PNG tuned per content (OpenCV 5, measured on 612x512 frames): the noisy polarised images
+# barely gain from LZ77 matching, so the "sub" filter + Huffman-only coding writes them ~1.8x faster
+# than zlib level 1 and 15 % smaller; masks, normals, NOCS and depth (flat, mostly zero) keep
+# OpenCV's default, the fastest and smallest for them.
+_PNG_NOISY = [
     cv2.IMWRITE_PNG_COMPRESSION,
     1,
     cv2.IMWRITE_PNG_FILTER,
     cv2.IMWRITE_PNG_FILTER_SUB,
+    cv2.IMWRITE_PNG_STRATEGY,
+    cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
 ]
 
 
@@ -91,12 +95,12 @@ def read_image(path: str | Path) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
-def _write_png(path: Path, img: np.ndarray) -> None:
+def _write_png(path: Path, img: np.ndarray, params: Sequence[int] = ()) -> None:
     """Write atomically (temp file + rename); ``img`` RGB ``(H, W, 3)`` or gray ``(H, W)``."""
     if img.ndim == 3:
         img = np.ascontiguousarray(img[..., ::-1])
     tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), img, _PNG_PARAMS):
+    if not cv2.imwrite(str(tmp), img, list(params)):
         raise OSError(f"{path}: cannot write image")
     os.replace(tmp, path)
 
@@ -163,7 +167,7 @@ def write_frame(
             .astype(dtype)
             .transpose(1, 2, 0)
         )
-        _write_png(folder / "pol" / f"{im_id:06d}_{suffix}.png", img)
+        _write_png(folder / "pol" / f"{im_id:06d}_{suffix}.png", img, _PNG_NOISY)
     _write_png(folder / "mask" / f"{im_id:06d}.png", frame.mask.astype(np.uint8) * 255)
     _write_png(
         folder / "mask_visib" / f"{im_id:06d}.png",

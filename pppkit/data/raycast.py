@@ -1,9 +1,10 @@
-"""Embree ray casting of posed meshes: hits, exact distances, barycentrics, surface attributes.
+"""Embree ray casting of posed meshes: hits, distances, barycentrics, surface attributes.
 
-Embree (through trimesh/embreex) finds the first triangle along each ray in float32; the hit
-distance and barycentric coordinates are then recomputed exactly in float64 on that triangle
-(Moller-Trumbore), so NOCS and depth agree to floating-point precision. Rays are cast in the
-model frame of each body, so a mesh's Embree scene is built once and reused across poses.
+Embree (embreex) finds the first triangle along each ray and returns its barycentric coordinates
+and hit distance in float32 (relative error ~1e-7: sub-micrometre at these scales); hit points,
+normals and NOCS are interpolated from them in float64, so depth and NOCS agree to well below a
+micrometre. Rays are cast in the model frame of each body, so a mesh's Embree scene is built once
+(:class:`MeshIntersector`) and reused across poses.
 """
 
 from __future__ import annotations
@@ -18,7 +19,15 @@ import trimesh
 
 from .zoo import corner_normals
 
-__all__ = ["DEFAULT_CAMERA", "Body", "Camera", "RayHits", "cast_rays", "pixel_rays"]
+__all__ = [
+    "DEFAULT_CAMERA",
+    "Body",
+    "Camera",
+    "MeshIntersector",
+    "RayHits",
+    "cast_rays",
+    "pixel_rays",
+]
 
 
 @dataclass(frozen=True)
@@ -88,6 +97,62 @@ def pixel_rays(camera: Camera) -> np.ndarray:
     return d
 
 
+class MeshIntersector:
+    """Embree scene of a triangle mesh in its model frame, with the per-face data of its hits.
+
+    Built once per mesh (building the BVH costs milliseconds) and reused for every pose; not
+    picklable (worker processes build their own).
+
+    Args:
+        mesh: triangle mesh (model frame).
+        normals: ``(F, 3, 3)`` per-corner shading normals (crease-aware ones computed when ``None``).
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, normals: np.ndarray | None = None) -> None:
+        from embreex import mesh_construction, rtcore_scene
+
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+            raise ValueError(f"mesh must have (F, 3) triangles with F > 0, got {faces.shape}")
+        self._scene = rtcore_scene.EmbreeScene()
+        mesh_construction.TriangleMesh(
+            scene=self._scene,
+            vertices=np.asarray(mesh.vertices, dtype=np.float32),
+            indices=faces.astype(np.int32),
+        )
+        tri = np.asarray(mesh.vertices, dtype=np.float64)[faces]
+        self.corners = tri  # (F, 3, 3) vertices of each face
+        self.normals = corner_normals(mesh) if normals is None else np.asarray(normals, np.float64)
+        if self.normals.shape != tri.shape:
+            raise ValueError(f"normals must be {tri.shape}, got {self.normals.shape}")
+        self.face_normals = np.asarray(mesh.face_normals, dtype=np.float64)
+
+    def first_hits(
+        self, origins: np.ndarray, directions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """First triangle along each model-frame ray.
+
+        Args:
+            origins: ``(N, 3)`` ray origins.
+            directions: ``(N, 3)`` ray directions (any length: distances are in its units).
+
+        Returns:
+            ``(ray, face, uv, dist)``: indices ``(n,)`` of the rays that hit, their faces ``(n,)``,
+            barycentrics ``(n, 2)`` of corners 1 and 2, and distances ``(n,)`` along the ray.
+        """
+        if len(origins) == 0:
+            return (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0))
+        out = self._scene.run(
+            np.ascontiguousarray(origins, dtype=np.float32),
+            np.ascontiguousarray(directions, dtype=np.float32),
+            output=1,
+        )
+        ray = np.nonzero(out["primID"] >= 0)[0]
+        face = out["primID"][ray].astype(np.int64)
+        uv = np.stack([out["u"][ray], out["v"][ray]], axis=1).astype(np.float64)
+        return ray, face, uv, out["tfar"][ray].astype(np.float64)
+
+
 @dataclass(eq=False)
 class Body:
     """A mesh placed in the camera frame: ``x_cam = R (scale * x_mesh) + t``.
@@ -96,27 +161,21 @@ class Body:
         mesh: triangle mesh (model frame).
         R: ``(3, 3)`` rotation; t: ``(3,)`` translation (metres).
         scale: ``(3,)`` per-axis scale applied in the model frame (1 for real objects).
-        intersector: Embree intersector of ``mesh`` (built when ``None``).
-        normals: ``(F, 3, 3)`` per-corner normals of ``mesh`` (computed when ``None``).
+        intersector: :class:`MeshIntersector` of ``mesh`` (built when ``None``; pass a cached one
+            to reuse its Embree scene across poses).
+        radius: bounding-sphere radius of the unscaled mesh about its origin (computed when ``None``).
     """
 
     mesh: trimesh.Trimesh
     R: np.ndarray
     t: np.ndarray
     scale: np.ndarray = field(default_factory=lambda: np.ones(3))
-    intersector: Any = None
-    normals: np.ndarray | None = None
-    radius: float | None = (
-        None  # of the unscaled mesh about its origin (computed when None)
-    )
+    intersector: MeshIntersector | None = None
+    radius: float | None = None
 
     def __post_init__(self) -> None:
         if self.intersector is None:
-            from trimesh.ray.ray_pyembree import RayMeshIntersector
-
-            self.intersector = RayMeshIntersector(self.mesh)
-        if self.normals is None:
-            self.normals = corner_normals(self.mesh)
+            self.intersector = MeshIntersector(self.mesh)
         self.R = np.asarray(self.R, dtype=np.float64)
         self.t = np.asarray(self.t, dtype=np.float64).reshape(3)
         self.scale = np.asarray(self.scale, dtype=np.float64).reshape(3)
@@ -192,7 +251,7 @@ def cast_rays(
     Example:
         >>> box = Body(trimesh.creation.box((0.1, 0.1, 0.1)), np.eye(3), np.array([0.0, 0.0, 1.0]))
         >>> hits = cast_rays(box, np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))
-        >>> float(hits.dist[0]), hits.normals[0].round(6).tolist()
+        >>> round(float(hits.dist[0]), 6), hits.normals[0].round(6).tolist()
         (0.95, [0.0, 0.0, -1.0])
     """
     origins = np.asarray(origins, dtype=np.float64)
@@ -201,44 +260,15 @@ def cast_rays(
         raise ValueError(
             f"origins and directions must both be (N, 3), got {origins.shape} and {directions.shape}"
         )
+    # model frame; the direction keeps the camera-frame length, so Embree's distance is metres
     o_m = ((origins - body.t) @ body.R) / body.scale
     d_m = (directions @ body.R) / body.scale
-    if min_dist > 0:
-        o_start = o_m + d_m * min_dist
-    else:
-        o_start = o_m
-    tri = (
-        body.intersector.intersects_first(o_start, d_m)
-        if len(o_m)
-        else np.zeros(0, np.int64)
-    )
-    ray = np.nonzero(tri >= 0)[0]
-    face = tri[ray].astype(np.int64)
-    v = body.mesh.vertices[body.mesh.faces[face]]  # (n, 3, 3)
-    o, d = o_m[ray], d_m[ray]
-    e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
-    p = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    det = np.where(np.abs(det) < 1e-300, 1e-300, det)
-    s = o - v[:, 0]
-    b1 = np.einsum("ij,ij->i", s, p) / det
-    q = np.cross(s, e1)
-    b2 = np.einsum("ij,ij->i", d, q) / det
-    dist = (
-        np.einsum("ij,ij->i", e2, q) / det
-    )  # in units of the camera-frame (unit) direction
-    keep = dist > min_dist
-    ray, face, b1, b2, dist, v = (
-        ray[keep],
-        face[keep],
-        b1[keep],
-        b2[keep],
-        dist[keep],
-        v[keep],
-    )
-    bary = np.stack([1 - b1 - b2, b1, b2], axis=1)
-    points = np.einsum("ni,nij->nj", bary, v)
-    n_shading = np.einsum("ni,nij->nj", bary, body.normals[face])
+    isect = body.intersector
+    ray, face, uv, dist = isect.first_hits(o_m + d_m * min_dist if min_dist > 0 else o_m, d_m)
+    dist = dist + min_dist
+    bary = np.concatenate([1.0 - uv.sum(axis=1, keepdims=True), uv], axis=1)
+    points = np.einsum("ni,nij->nj", bary, isect.corners[face])
+    n_shading = np.einsum("ni,nij->nj", bary, isect.normals[face])
     return RayHits(
         ray,
         face,
@@ -246,5 +276,5 @@ def cast_rays(
         dist,
         points,
         _to_camera_normals(body, n_shading),
-        _to_camera_normals(body, body.mesh.face_normals[face]),
+        _to_camera_normals(body, isect.face_normals[face]),
     )

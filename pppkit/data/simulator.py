@@ -36,7 +36,15 @@ from .environment import (
     sample_texture,
 )
 from .materials import Material
-from .raycast import DEFAULT_CAMERA, Body, Camera, RayHits, cast_rays, pixel_rays
+from .raycast import (
+    DEFAULT_CAMERA,
+    Body,
+    Camera,
+    MeshIntersector,
+    RayHits,
+    cast_rays,
+    pixel_rays,
+)
 from .zoo import ObjectModel, get_object
 
 __all__ = [
@@ -244,7 +252,7 @@ def _reflect(d: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 SCENE_ETA = 1.5  # refractive index of the background plane and the clutter (plastics, paper, wood)
 
-_PRIMITIVES: dict[str, tuple[trimesh.Trimesh, Any, np.ndarray]] = {}
+_PRIMITIVES: dict[str, tuple[trimesh.Trimesh, MeshIntersector]] = {}
 
 
 @functools.lru_cache(maxsize=1)
@@ -270,13 +278,9 @@ def _ray_image(camera: Camera) -> torch.Tensor:
     return view_directions(K, camera.height, camera.width)
 
 
-def _primitive(kind: str) -> tuple[trimesh.Trimesh, Any, np.ndarray]:
-    """Unit clutter primitive with its Embree scene and corner normals (cached per process)."""
+def _primitive(kind: str) -> tuple[trimesh.Trimesh, MeshIntersector]:
+    """Unit clutter primitive with its Embree scene (cached per process)."""
     if kind not in _PRIMITIVES:
-        from trimesh.ray.ray_pyembree import RayMeshIntersector
-
-        from .zoo import corner_normals
-
         mesh = {
             "box": lambda: trimesh.creation.box((1.0, 1.0, 1.0)),
             "sphere": lambda: trimesh.creation.icosphere(3, radius=0.5),
@@ -284,7 +288,7 @@ def _primitive(kind: str) -> tuple[trimesh.Trimesh, Any, np.ndarray]:
                 radius=0.5, height=1.0, sections=40
             ),
         }[kind]()
-        _PRIMITIVES[kind] = (mesh, RayMeshIntersector(mesh), corner_normals(mesh))
+        _PRIMITIVES[kind] = (mesh, MeshIntersector(mesh))
     return _PRIMITIVES[kind]
 
 
@@ -373,10 +377,8 @@ def sample_scene(
                 break
         if placed is None:
             continue
-        mesh, isect, cn = _primitive(kind)
-        body = Body(
-            mesh, _random_rotation(rng), placed, size, intersector=isect, normals=cn
-        )
+        mesh, isect = _primitive(kind)
+        body = Body(mesh, _random_rotation(rng), placed, size, intersector=isect)
         mat = Material(
             "diffuse",
             eta=SCENE_ETA,
@@ -413,28 +415,38 @@ def _plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, np.cross(normal, a)
 
 
-def _plane_radiance(scene: Scene, points: np.ndarray) -> np.ndarray:
-    """Diffuse radiance ``(..., 3)`` of the background plane at points on it ``(..., 3)``."""
+def _plane_uv(scene: Scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """In-plane coordinates ``(..., 2)`` of points on the background plane, and its irradiance / pi."""
     a, b = _plane_frame(scene.plane_normal)
     uv = points.astype(np.float32) @ np.stack([a, b], axis=1).astype(np.float32)
     irr = scene.env.irradiance(scene.plane_normal[None])[0] / math.pi
-    if (
-        uv.ndim == 3
-    ):  # full image: the illumination varies slowly, evaluate it at 1/4 resolution
-        h, w = uv.shape[:2]
-        light = cv2.resize(
-            scene.plane_light(np.ascontiguousarray(uv[::4, ::4]))[..., 0],
-            (w, h),
-            interpolation=cv2.INTER_LINEAR,
-        )[..., None]
-    else:
-        light = scene.plane_light(uv)[
-            ..., :1
-        ]  # slowly varying illumination over the plane, in [0.5, 1.5]
-    light += 0.5
-    out = scene.plane_texture(uv)
+    return uv, irr.astype(np.float32)
+
+
+def _plane_radiance(scene: Scene, points: np.ndarray) -> np.ndarray:
+    """Diffuse radiance ``(N, 3)`` of the background plane at points on it ``(N, 3)``."""
+    uv, irr = _plane_uv(scene, points)
+    # slowly varying illumination over the plane, in [0.5, 1.5]
+    light = scene.plane_light.pattern(uv)[:, None] * (
+        scene.plane_light.color_b[0] - scene.plane_light.color_a[0]
+    ) + (scene.plane_light.color_a[0] + 0.5)
+    return scene.plane_texture(uv) * light * irr
+
+
+def _plane_radiance_image(scene: Scene, points: np.ndarray) -> np.ndarray:
+    """Diffuse radiance channel-first ``(3, H, W)`` of the background plane at ``points (H, W, 3)``."""
+    uv, irr = _plane_uv(scene, points)
+    h, w = uv.shape[:2]
+    # the illumination varies slowly: evaluate it at 1/4 resolution
+    lt = scene.plane_light
+    light = cv2.resize(
+        lt.pattern(np.ascontiguousarray(uv[::4, ::4])), (w, h), interpolation=cv2.INTER_LINEAR
+    )
+    light *= lt.color_b[0] - lt.color_a[0]
+    light += lt.color_a[0] + 0.5
+    out = scene.plane_texture.image(uv)
     out *= light
-    out *= irr.astype(np.float32)
+    out *= irr[:, None, None]
     return out
 
 
@@ -590,6 +602,30 @@ def _bbox(mask: np.ndarray) -> np.ndarray:
     )
 
 
+@functools.lru_cache(maxsize=1)
+def _blas_threads() -> Any:
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread(fn: Any) -> Any:
+    """Run ``fn`` with one BLAS thread.
+
+    The simulator's BLAS calls are ``(N, 3) @ (3, 3)`` products that threads do not speed up,
+    while the idle threads' spin-waiting cost ~30 % more CPU per frame and take the cores of
+    parallel render workers.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with _blas_threads().limit(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
+@_one_blas_thread
 def render_scene(
     scene: Scene,
     rng: np.random.Generator,
@@ -613,7 +649,6 @@ def render_scene(
         scene.R,
         scene.t,
         intersector=obj.intersector,
-        normals=obj.corner_normals,
         radius=obj.radius,
     )
     bodies = [target] + [b for b, _ in scene.clutter]
@@ -640,16 +675,15 @@ def render_scene(
     mask[t_pix] = True
     visib = label == 1
 
-    # the background plane everywhere first; surfaces in front overwrite their pixels
-    normals_map = np.empty((n_pix, 3), np.float32)
-    normals_map[:] = scene.plane_normal
+    # the background plane everywhere first; surfaces in front overwrite their pixels. Maps are
+    # channel-first (3, H*W): the forward model runs ~25 % faster on contiguous channels
+    normals_map = np.empty((3, n_pix), np.float32)
+    normals_map[:] = scene.plane_normal[:, None]
     plane_pts = _rays_f32(camera) * np.minimum(plane_range, 1e3).astype(
         np.float32
     ).reshape(H, W, 1)
-    diffuse = _plane_radiance(scene, plane_pts).reshape(n_pix, 3)
-    specular = np.zeros((n_pix, 3), np.float32)
-
-    # background plane
+    diffuse = _plane_radiance_image(scene, plane_pts).reshape(3, n_pix)
+    specular = np.zeros((3, n_pix), np.float32)
 
     # target
     keep = visib[t_pix]
@@ -663,20 +697,24 @@ def render_scene(
     pts_cam = d_t * t_hits.dist[t_sel, None]
     pts_model = t_hits.points_model[t_sel]
     mat = obj.material
-    normals_map[pix] = n_t
+    normals_map[:, pix] = n_t.T
     if mat.kind == "diffuse":
-        diffuse[pix], specular[pix] = _shade_dielectric(
-            scene, mat, scene.object_texture, pts_model, pts_cam, n_t, d_t
+        diffuse[:, pix], specular[:, pix] = (
+            x.T
+            for x in _shade_dielectric(
+                scene, mat, scene.object_texture, pts_model, pts_cam, n_t, d_t
+            )
         )
     elif mat.kind == "metal":
-        diffuse[pix] = 0.0  # conductors: no body reflection
-        specular[pix] = _shade_metal(
+        diffuse[:, pix] = 0.0  # conductors: no body reflection
+        specular[:, pix] = _shade_metal(
             scene, mat, scene.object_texture, pts_model, pts_cam, n_t, d_t
-        )
+        ).T
     else:
-        diffuse[pix], specular[pix], transmitted_dolp = _shade_transparent(
+        transmitted, reflected, transmitted_dolp = _shade_transparent(
             scene, target, mat, pts_cam, n_t, d_t, config.max_interfaces
         )
+        diffuse[:, pix], specular[:, pix] = transmitted.T, reflected.T
 
     # clutter
     for i, (body, surf) in enumerate(scene.clutter):
@@ -686,21 +724,24 @@ def render_scene(
         n_c = hits.normals[sel]
         d_c = flat_rays[cpix]
         pts_c = d_c * hits.dist[sel, None]
-        normals_map[cpix] = n_c
-        diffuse[cpix], specular[cpix] = _shade_dielectric(
-            scene,
-            surf.material,
-            surf.texture,
-            hits.points_model[sel] * body.scale,
-            pts_c,
-            n_c,
-            d_c,
+        normals_map[:, cpix] = n_c.T
+        diffuse[:, cpix], specular[:, cpix] = (
+            x.T
+            for x in _shade_dielectric(
+                scene,
+                surf.material,
+                surf.texture,
+                hits.points_model[sel] * body.scale,
+                pts_c,
+                n_c,
+                d_c,
+            )
         )
 
     # polarisation (pppkit.polar forward model). Background and clutter: dielectric of index
     # SCENE_ETA with the Fresnel DOLPs; the target: its own index (complex for metals, and the
     # traced transmission DOLP for transparent objects), evaluated on its bounding rectangle.
-    to_img = lambda a: torch.from_numpy(a.reshape(H, W, -1)).permute(2, 0, 1)[None]
+    to_img = lambda a: torch.from_numpy(a.reshape(-1, H, W))[None]
     n_img, v_img = to_img(normals_map), _ray_image(camera)
     d_img, s_img = to_img(diffuse), to_img(specular)
     # the forward model is per pixel: 8 horizontal strips stay in cache (identical result)
@@ -775,6 +816,10 @@ def render_scene(
     gain = scene.exposure / max(float(np.percentile(s0_half, 99.0)), 1e-6)
     signal = quad  # a fresh array (intensities_from_stokes): modified in place below
     levels = float(2**config.bits - 1) if config.bits else 1.0
+    # in output levels x: electrons e = x * full_well / levels, and the shot + read noise
+    # sigma_e = sqrt(e + read^2) (Gaussian approximation) is sqrt(x * a + (read * a)^2) levels
+    a = np.float32(levels / config.full_well)
+    b = np.float32((config.read_noise * levels / config.full_well) ** 2)
     draws = (
         rng.integers(0, 65536, size=signal.shape, dtype=np.uint16)
         if config.noise
@@ -783,18 +828,15 @@ def render_scene(
     table = _gaussian_table()
     for k in range(len(signal)):  # one polarised image at a time: stays in cache
         img = signal[k]
+        img *= np.float32(gain * levels)
         if config.noise:
-            # photo-electrons: shot noise (variance = signal) + read noise, Gaussian approximation
-            img *= np.float32(gain * config.full_well)
-            np.maximum(img, 0.0, out=img)
-            sigma = img + np.float32(config.read_noise**2)
+            sigma = img * a
+            np.maximum(sigma, 0.0, out=sigma)  # rounding can leave -1e-7 radiance
+            sigma += b
             np.sqrt(sigma, out=sigma)
             noise = np.take(table, draws[k])
             noise *= sigma
             img += noise
-            img *= np.float32(levels / config.full_well)  # electrons -> output levels
-        else:
-            img *= np.float32(gain * levels)
         np.clip(img, 0.0, levels, out=img)  # saturation
         if config.bits:
             np.rint(img, out=img)

@@ -133,11 +133,11 @@ class ObjectModel:
 
     @property
     def intersector(self) -> Any:
-        """Cached Embree ray intersector of ``mesh`` (model frame)."""
+        """Cached :class:`~pppkit.data.raycast.MeshIntersector` of ``mesh`` (model frame)."""
         if "intersector" not in self._cache:
-            from trimesh.ray.ray_pyembree import RayMeshIntersector
+            from .raycast import MeshIntersector  # raycast imports this module
 
-            self._cache["intersector"] = RayMeshIntersector(self.mesh)
+            self._cache["intersector"] = MeshIntersector(self.mesh, self.corner_normals)
         return self._cache["intersector"]
 
     def sample_points(self, num: int, seed: int = 0) -> np.ndarray:

@@ -6,14 +6,27 @@ import torch
 from torch import Tensor
 
 
+def tracks_grad(*xs: Tensor) -> bool:
+    """Whether autograd records an op on any of ``xs`` (grad mode on and one requires grad)."""
+    return torch.is_grad_enabled() and any(x.requires_grad for x in xs)
+
+
+# Without autograd the same values come from cheaper kernels: torch.where is ~20x slower than an
+# arithmetic op on CPU, and only the gradients need it.
+
+
 def safe_sqrt(x: Tensor) -> Tensor:
     """``sqrt(max(x, 0))`` with a zero (not infinite) gradient at ``x <= 0``; NaN propagates."""
+    if not tracks_grad(x):
+        return torch.sqrt(torch.clamp(x, min=0.0))  # clamp keeps NaN
     keep = ~(x <= 0)  # True for NaN, so NaN flows through the sqrt branch
     return torch.where(keep, torch.sqrt(torch.where(keep, x, 1.0)), 0.0)
 
 
 def safe_div(num: Tensor, den: Tensor) -> Tensor:
     """``num / den`` where ``den != 0``, else 0, with finite gradients; NaN propagates."""
+    if not tracks_grad(num, den):
+        return torch.div(num, den).masked_fill_(den == 0, 0.0)
     keep = den != 0  # True for NaN
     return torch.where(keep, num / torch.where(keep, den, 1.0), 0.0)
 

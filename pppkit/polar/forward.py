@@ -14,7 +14,8 @@ from torch import Tensor
 
 from ._math import as_eta, safe_div, safe_sqrt
 from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc
-from .normals import _check_dirs, _rotate
+from ._math import tracks_grad
+from .normals import _check_dirs, _rotate_components
 from .stokes import DEFAULT_ANGLES, intensities_from_stokes
 
 __all__ = ["polarisation_stokes", "render_polarisation"]
@@ -71,10 +72,11 @@ def polarisation_stokes(
     b, _, h, w = normals.shape
     _check_image(diffuse, b, h, w, "diffuse")
     _check_image(specular, b, h, w, "specular", channels=diffuse.shape[1])
-    if view_dirs is not None:
+    if view_dirs is None:
+        nx, ny, nz = normals[:, 0:1], normals[:, 1:2], normals[:, 2:3]  # (B, 1, H, W) like eta maps
+    else:
         _check_dirs(view_dirs, tuple(normals.shape))
-        normals = _rotate(view_dirs, normals, inverse=True)
-    nx, ny, nz = normals[:, 0:1], normals[:, 1:2], normals[:, 2:3]  # (B, 1, H, W) like eta maps
+        nx, ny, nz = (x.unsqueeze(1) for x in _rotate_components(view_dirs, normals, inverse=True))
     hxy2 = nx * nx + ny * ny
     norm = safe_sqrt(hxy2 + nz * nz)
     c = torch.clamp(safe_div(-nz, norm), 0.0, 1.0)
@@ -94,7 +96,14 @@ def polarisation_stokes(
         rho_s = specular_dolp
     # specular AOLP is α − π/2, i.e. (cos 2φ, sin 2φ) = −(cos 2α, sin 2α)
     amp = diffuse * rho_d - specular * rho_s
-    return torch.stack([diffuse + specular, amp * cos2a, amp * sin2a], dim=1)
+    if tracks_grad(diffuse, specular, amp, cos2a, sin2a):
+        return torch.stack([diffuse + specular, amp * cos2a, amp * sin2a], dim=1)
+    # no autograd: write the three components in place instead of stacking copies
+    out = amp.new_empty((b, 3, *amp.shape[1:]))
+    torch.add(diffuse, specular, out=out[:, 0])
+    torch.mul(amp, cos2a, out=out[:, 1])
+    torch.mul(amp, sin2a, out=out[:, 2])
+    return out
 
 
 def render_polarisation(

@@ -50,11 +50,13 @@ def view_directions(K: Tensor, height: int, width: int) -> Tensor:
     return rays.reshape(K.shape[0], 3, int(height), int(width))
 
 
-def _rotate(view_dirs: Tensor, v: Tensor, inverse: bool) -> Tensor:
+def _rotate_components(view_dirs: Tensor, v: Tensor, inverse: bool) -> tuple[Tensor, Tensor, Tensor]:
     """Apply R (or Rᵀ), the rotation taking (0, 0, 1) onto each unit ray, to vectors along dim 1.
 
     Rodrigues' formula with the axis z × d written out: R = I + [a]× + [a]×² / (1 + d_z). It is
     exact and smooth on the optical axis (d = (0, 0, 1) gives the identity) and needs d_z > −1.
+    Returns the x, y, z components (dim 1 removed), which callers that only need components use
+    without stacking them.
     """
     dx, dy, dz = view_dirs.unbind(1)
     vx, vy, vz = v.unbind(1)
@@ -64,7 +66,12 @@ def _rotate(view_dirs: Tensor, v: Tensor, inverse: bool) -> Tensor:
     out_x = xx * vx + xy * vy + sign * dx * vz
     out_y = xy * vx + yy * vy + sign * dy * vz
     out_z = -sign * (dx * vx + dy * vy) + dz * vz
-    return torch.stack([out_x, out_y, out_z], dim=1)
+    return out_x, out_y, out_z
+
+
+def _rotate(view_dirs: Tensor, v: Tensor, inverse: bool) -> Tensor:
+    """_rotate_components stacked back along dim 1."""
+    return torch.stack(_rotate_components(view_dirs, v, inverse), dim=1)
 
 
 def _check_dirs(view_dirs: Tensor, like_shape: tuple[int, ...], name: str = "view_dirs") -> None:
