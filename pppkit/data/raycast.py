@@ -215,7 +215,7 @@ class RayHits:
         dist: ``(n,)`` distance along the (unit, camera-frame) ray, metres.
         points_model: ``(n, 3)`` hit points in the (unscaled) model frame.
         normals: ``(n, 3)`` unit shading normals in the camera frame (outward).
-        face_normals: ``(n, 3)`` unit geometric normals in the camera frame (outward).
+        body: the body that was hit.
     """
 
     ray: np.ndarray
@@ -224,7 +224,12 @@ class RayHits:
     dist: np.ndarray
     points_model: np.ndarray
     normals: np.ndarray
-    face_normals: np.ndarray
+    body: Body = field(repr=False)
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        """``(n, 3)`` unit geometric normals in the camera frame (outward), computed on access."""
+        return _to_camera_normals(self.body, self.body.intersector.face_normals[self.face])
 
 
 def _to_camera_normals(body: Body, n_model: np.ndarray) -> np.ndarray:
@@ -241,7 +246,7 @@ def cast_rays(
 
     Args:
         body: the posed mesh.
-        origins: ``(N, 3)`` ray origins (camera frame, metres).
+        origins: ``(N, 3)`` ray origins (camera frame, metres), or one ``(3,)`` origin for all rays.
         directions: ``(N, 3)`` unit ray directions (camera frame).
         min_dist: hits closer than this along the ray are ignored (to leave a surface).
 
@@ -256,13 +261,19 @@ def cast_rays(
     """
     origins = np.asarray(origins, dtype=np.float64)
     directions = np.asarray(directions, dtype=np.float64)
-    if origins.ndim != 2 or origins.shape[1] != 3 or directions.shape != origins.shape:
+    if (
+        directions.ndim != 2
+        or directions.shape[1] != 3
+        or origins.shape not in ((3,), directions.shape)
+    ):
         raise ValueError(
-            f"origins and directions must both be (N, 3), got {origins.shape} and {directions.shape}"
+            f"directions must be (N, 3) and origins (N, 3) or (3,), got {directions.shape} and {origins.shape}"
         )
     # model frame; the direction keeps the camera-frame length, so Embree's distance is metres
     o_m = ((origins - body.t) @ body.R) / body.scale
     d_m = (directions @ body.R) / body.scale
+    if o_m.ndim == 1:
+        o_m = np.broadcast_to(o_m, d_m.shape)
     isect = body.intersector
     ray, face, uv, dist = isect.first_hits(o_m + d_m * min_dist if min_dist > 0 else o_m, d_m)
     dist = dist + min_dist
@@ -276,5 +287,5 @@ def cast_rays(
         dist,
         points,
         _to_camera_normals(body, n_shading),
-        _to_camera_normals(body, isect.face_normals[face]),
+        body,
     )

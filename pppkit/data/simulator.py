@@ -470,12 +470,12 @@ def _cast_into_image(
     """Cast the pixel rays inside the body's pixel rectangle; return hits and their flat pixel ids."""
     u0, v0, u1, v1 = body.pixel_rect(camera)
     if u1 <= u0 or v1 <= v0:
-        empty = cast_rays(body, np.zeros((0, 3)), np.zeros((0, 3)))
+        empty = cast_rays(body, np.zeros(3), np.zeros((0, 3)))
         return empty, np.zeros(0, np.int64)
     vv, uu = np.mgrid[v0:v1, u0:u1]
     pix = (vv * camera.width + uu).reshape(-1)
     d = rays.reshape(-1, 3)[pix]
-    hits = cast_rays(body, np.zeros_like(d), d)
+    hits = cast_rays(body, np.zeros(3), d)  # primary rays leave the camera centre
     return hits, pix[hits.ray]
 
 
@@ -564,23 +564,23 @@ def _shade_transparent(
         absorb[idx[was_inside]] *= transmit_per_cm[None] ** (
             path[was_inside][:, None] / 0.01
         )
+        rd = ray_d[idx]
         n = hits.normals.copy()
-        going_out = np.einsum("ij,ij->i", ray_d[idx], hits.face_normals) > 0
+        going_out = np.einsum("ij,ij->i", rd, hits.face_normals) > 0
         n[going_out] *= -1.0  # face the incoming ray
-        new_d = np.empty_like(ray_d[idx])
+        c = np.clip(-np.einsum("ij,ij->i", rd, n), 0.0, 1.0)
+        new_d = np.empty_like(rd)
         tir = np.zeros(len(idx), bool)
+        rs, rp = np.empty(len(idx)), np.empty(len(idx))
+        # ratio = n1 / n2 of the refraction; the Fresnel relative index is n2 / n1
         for ratio, sel in ((eta, going_out), (1.0 / eta, ~going_out)):
             if sel.any():
-                new_d[sel], tir[sel] = _refract(ray_d[idx][sel], n[sel], ratio)
-        c = np.clip(-np.einsum("ij,ij->i", ray_d[idx], n), 0.0, 1.0)
-        rs, rp = fresnel_rs_rp(c, 1.0)
-        for ratio, sel in ((1.0 / eta, going_out), (eta, ~going_out)):
-            if sel.any():
-                rs[sel], rp[sel] = fresnel_rs_rp(c[sel], ratio)
+                new_d[sel], tir[sel] = _refract(rd[sel], n[sel], ratio)
+                rs[sel], rp[sel] = fresnel_rs_rp(c[sel], 1.0 / ratio)
         ok = idx[~tir]
         t_s[ok] *= 1.0 - rs[~tir]
         t_p[ok] *= 1.0 - rp[~tir]
-        ray_o[idx] = ray_o[idx] + path[:, None] * ray_d[idx]
+        ray_o[idx] = ray_o[idx] + path[:, None] * rd
         ray_d[idx] = new_d
         inside[idx] = np.where(tir, going_out, ~going_out)
         active = idx
@@ -592,8 +592,9 @@ def _shade_transparent(
     return transmitted.astype(np.float32), specular.astype(np.float32), dolp_t
 
 
-def _bbox(mask: np.ndarray) -> np.ndarray:
-    ys, xs = np.nonzero(mask)
+def _bbox(pixels: np.ndarray, width: int) -> np.ndarray:
+    """``(4,)`` xywh box of flat pixel indices (-1s when there are none)."""
+    ys, xs = np.divmod(pixels, width)
     if len(xs) == 0:
         return np.array([-1, -1, -1, -1], dtype=np.int64)
     return np.array(
@@ -820,11 +821,10 @@ def render_scene(
     # sigma_e = sqrt(e + read^2) (Gaussian approximation) is sqrt(x * a + (read * a)^2) levels
     a = np.float32(levels / config.full_well)
     b = np.float32((config.read_noise * levels / config.full_well) ** 2)
-    draws = (
-        rng.integers(0, 65536, size=signal.shape, dtype=np.uint16)
-        if config.noise
-        else None
-    )
+    draws = None
+    if config.noise:  # 16 random bits per value, 4 per raw 64-bit draw (2x faster than integers())
+        raw_bits = rng.bit_generator.random_raw(-(-signal.size // 4))
+        draws = raw_bits.view(np.uint16)[: signal.size].reshape(signal.shape)
     table = _gaussian_table()
     for k in range(len(signal)):  # one polarised image at a time: stays in cache
         img = signal[k]
@@ -878,8 +878,8 @@ def render_scene(
         K=camera.K,
         obj_id=obj.obj_id,
         eta=float(obj.eta),
-        bbox_obj=_bbox(mask2),
-        bbox_visib=_bbox(visib2),
+        bbox_obj=_bbox(t_pix, W),
+        bbox_visib=_bbox(pix, W),
         px_count_all=n_all,
         px_count_visib=n_vis,
         visib_fract=float(n_vis / n_all) if n_all else 0.0,
