@@ -63,18 +63,11 @@ __all__ = [
 
 ANGLE_SUFFIXES = ("0", "45", "90", "135")
 DEPTH_SCALE = 0.1  # mm per depth unit (BOP convention: depth_mm = value * depth_scale)
-# Lossless PNG tuned per content (OpenCV 5, measured on 612x512 frames): the noisy polarised images
-# barely gain from LZ77 matching, so the "sub" filter + Huffman-only coding writes them ~1.8x faster
-# than zlib level 1 and 15 % smaller; masks, normals, NOCS and depth (flat, mostly zero) keep
-# OpenCV's default, the fastest and smallest for them.
-_PNG_NOISY = [
-    cv2.IMWRITE_PNG_COMPRESSION,
-    1,
-    cv2.IMWRITE_PNG_FILTER,
-    cv2.IMWRITE_PNG_FILTER_SUB,
-    cv2.IMWRITE_PNG_STRATEGY,
-    cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
-]
+# PNG settings, measured on 612x512 frames with OpenCV 5: its default (zlib level 1, RLE
+# strategy) is the fastest and smallest for masks, normals, NOCS and depth; the noisy polarised
+# images gain nothing from matching, and Huffman-only coding writes them ~12 % faster at the same
+# size. (Setting IMWRITE_PNG_COMPRESSION would switch to zlib's default strategy: 2-4x slower.)
+_PNG_NOISY = (cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY)
 
 
 def read_image(path: str | Path) -> np.ndarray:
@@ -96,9 +89,7 @@ def read_image(path: str | Path) -> np.ndarray:
 
 
 def _write_png(path: Path, img: np.ndarray, params: Sequence[int] = ()) -> None:
-    """Write atomically (temp file + rename); ``img`` RGB ``(H, W, 3)`` or gray ``(H, W)``."""
-    if img.ndim == 3:
-        img = np.ascontiguousarray(img[..., ::-1])
+    """Write atomically (temp file + rename); ``img`` gray ``(H, W)`` or ``(H, W, 3)`` in OpenCV's BGR order."""
     tmp = path.with_name(f".{path.name}.tmp.png")
     if not cv2.imwrite(str(tmp), img, list(params)):
         raise OSError(f"{path}: cannot write image")
@@ -111,20 +102,43 @@ def _write_json_atomic(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def encode_normals(normals: np.ndarray, mask: np.ndarray) -> np.ndarray:
+def _quantise_hwc(
+    chw: np.ndarray,
+    scale: float,
+    offset: float,
+    maxval: int,
+    dtype: type,
+    *,
+    bgr: bool,
+    mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """``round(clip(x * scale + offset, 0, maxval))`` of ``(3, H, W)`` as contiguous ``(H, W, 3)`` integers.
+
+    Quantised channel-first (contiguous, vectorised) and interleaved by ``cv2.merge``, ~2x faster
+    than a strided transpose. ``bgr`` reverses the channels (OpenCV's order); rounding is half up;
+    ``mask`` ``(H, W)`` zeroes the pixels outside it.
+    """
+    q = chw * np.float32(scale)
+    q += np.float32(offset + 0.5)
+    np.clip(q, 0.0, np.float32(maxval + 0.499), out=q)  # the truncation below rounds
+    enc = q.astype(dtype)
+    if mask is not None:
+        enc *= mask
+    return cv2.merge(list(enc[::-1] if bgr else enc))
+
+
+def encode_normals(normals: np.ndarray, mask: np.ndarray, *, bgr: bool = False) -> np.ndarray:
     """Unit normals ``(3, H, W)`` -> uint16 RGB ``(H, W, 3)`` as ``(n + 1) / 2 * 65535``; 0 outside ``mask``.
+
+    ``bgr`` gives the channels in OpenCV's order (to write with ``cv2.imwrite``).
 
     Example:
         >>> n = np.zeros((3, 1, 2), np.float32); n[2] = -1.0
         >>> encode_normals(n, np.array([[True, False]]))[0].tolist()
         [[32768, 32768, 0], [0, 0, 0]]
     """
-    enc = (
-        np.round((np.clip(normals, -1.0, 1.0) + 1.0) * 0.5 * 65535.0)
-        .astype(np.uint16)
-        .transpose(1, 2, 0)
-    )
-    return np.where(mask[..., None], enc, 0).astype(np.uint16)
+    # the clip to [0, 65535] is the clip of n to [-1, 1]
+    return _quantise_hwc(normals, 32767.5, 32767.5, 65535, np.uint16, bgr=bgr, mask=mask)
 
 
 def decode_normals(img: np.ndarray) -> np.ndarray:
@@ -136,12 +150,9 @@ def decode_normals(img: np.ndarray) -> np.ndarray:
     return np.where(valid, n / np.maximum(norm, 1e-12), 0.0).astype(np.float32)
 
 
-def encode_nocs(nocs: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """NOCS ``(3, H, W)`` in [0, 1] -> uint16 RGB ``(H, W, 3)``; 0 outside ``mask``."""
-    enc = (
-        np.round(np.clip(nocs, 0.0, 1.0) * 65535.0).astype(np.uint16).transpose(1, 2, 0)
-    )
-    return np.where(mask[..., None], enc, 0).astype(np.uint16)
+def encode_nocs(nocs: np.ndarray, mask: np.ndarray, *, bgr: bool = False) -> np.ndarray:
+    """NOCS ``(3, H, W)`` in [0, 1] -> uint16 RGB ``(H, W, 3)``; 0 outside ``mask`` (``bgr``: OpenCV's order)."""
+    return _quantise_hwc(nocs, 65535.0, 0.0, 65535, np.uint16, bgr=bgr, mask=mask)
 
 
 def decode_nocs(img: np.ndarray) -> np.ndarray:
@@ -162,11 +173,7 @@ def write_frame(
     levels = 2**bits - 1
     dtype = np.uint8 if bits == 8 else np.uint16
     for k, suffix in enumerate(ANGLE_SUFFIXES):
-        img = (
-            np.round(np.clip(frame.quad[k], 0.0, 1.0) * levels)
-            .astype(dtype)
-            .transpose(1, 2, 0)
-        )
+        img = _quantise_hwc(frame.quad[k], levels, 0.0, levels, dtype, bgr=True)
         _write_png(folder / "pol" / f"{im_id:06d}_{suffix}.png", img, _PNG_NOISY)
     _write_png(folder / "mask" / f"{im_id:06d}.png", frame.mask.astype(np.uint8) * 255)
     _write_png(
@@ -175,11 +182,11 @@ def write_frame(
     )
     _write_png(
         folder / "gt_normals_visib" / f"{im_id:06d}.png",
-        encode_normals(frame.normals, frame.mask_visib),
+        encode_normals(frame.normals, frame.mask_visib, bgr=True),
     )
     _write_png(
         folder / "gt_nocs_visib" / f"{im_id:06d}.png",
-        encode_nocs(frame.nocs, frame.mask_visib),
+        encode_nocs(frame.nocs, frame.mask_visib, bgr=True),
     )
     if write_depth:
         depth = np.round(frame.depth * 1000.0 / DEPTH_SCALE)
