@@ -4,7 +4,11 @@ Prints one JSON line: frames/s in this process (the reference), with 2 worker pr
 (rendering only), and write_dataset with 2 workers (rendering + PNG writing), the ratios to the
 reference, and the CPU seconds per frame. Medians over repeats. Objects cycle through the zoo.
 
-Usage: python benchmarks/render.py [--frames 12] [--repeats 3] [--workers 2]
+write_dataset is timed at 1 and at ``--write-frames`` frames per object: the difference gives its
+steady rate (without the fixed start-up: worker start, mesh export, merging the JSON files) and
+the two together the estimated time for a 1,000-frame dataset.
+
+Usage: python benchmarks/render.py [--frames 24] [--repeats 3] [--workers 2] [--write-frames 10]
 """
 
 from __future__ import annotations
@@ -40,16 +44,18 @@ def _init() -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--frames", type=int, default=12)
+    parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--write-frames", type=int, default=10)
     args = parser.parse_args()
 
     from pppkit.data import OBJECT_NAMES, write_dataset
 
     _init()
     tasks = [(OBJECT_NAMES[i % len(OBJECT_NAMES)], i) for i in range(args.frames)]
-    _render(tasks[0])  # warm-up (caches, lazy imports)
+    for task in tasks[: len(OBJECT_NAMES)]:  # warm-up (caches, lazy imports, every object)
+        _render(task)
 
     single, cpu = [], []
     for _ in range(args.repeats):
@@ -62,25 +68,24 @@ def main() -> None:
     ctx = mp.get_context("fork")
     parallel = []
     with ctx.Pool(args.workers, initializer=_init) as pool:
-        pool.map(_render, tasks[: args.workers])  # warm the workers
+        pool.map(_render, tasks[: len(OBJECT_NAMES)])  # warm the workers
         for _ in range(args.repeats):
             t0 = time.perf_counter()
             pool.map(_render, tasks, chunksize=1)
             parallel.append(args.frames / (time.perf_counter() - t0))
 
-    per_object = max(1, args.frames // len(OBJECT_NAMES))
-    writes = []
-    for _ in range(args.repeats):
+    def write_seconds(per_object: int) -> float:
         with tempfile.TemporaryDirectory() as root:
             t0 = time.perf_counter()
             write_dataset(
-                root,
-                OBJECT_NAMES,
-                num_frames=per_object,
-                workers=args.workers,
-                progress=False,
+                root, OBJECT_NAMES, num_frames=per_object, workers=args.workers, progress=False
             )
-            writes.append(per_object * len(OBJECT_NAMES) / (time.perf_counter() - t0))
+            return time.perf_counter() - t0
+
+    n_obj, big = len(OBJECT_NAMES), max(2, args.write_frames)
+    start = statistics.median(write_seconds(1) for _ in range(args.repeats))
+    full = statistics.median(write_seconds(big) for _ in range(args.repeats))
+    write_fps = (big - 1) * n_obj / (full - start)
 
     ref = statistics.median(single)
     out = {
@@ -91,10 +96,10 @@ def main() -> None:
         "fps_single": round(ref, 3),
         f"fps_{args.workers}_workers": round(statistics.median(parallel), 3),
         f"speedup_{args.workers}_workers": round(statistics.median(parallel) / ref, 3),
-        f"write_dataset_fps_{args.workers}_workers": round(
-            statistics.median(writes), 3
-        ),
-        "write_ratio_to_single": round(statistics.median(writes) / ref, 3),
+        f"write_dataset_fps_{args.workers}_workers": round(write_fps, 3),
+        "write_ratio_to_single": round(write_fps / ref, 3),
+        "write_dataset_startup_s": round(start - n_obj / write_fps, 2),
+        "write_dataset_1000_frames_s": round(start + (1000 - n_obj) / write_fps, 1),
         "cpu_s_per_frame_single": round(statistics.median(cpu), 4),
         "target_fps_2_workers": 10.0,
         "load_average_1min": round(os.getloadavg()[0], 2),

@@ -320,9 +320,6 @@ def _init_worker(
     root: str,
     write_depth: bool,
 ) -> None:
-    import torch
-
-    torch.set_num_threads(1)
     _WORKER.update(
         objects=objects,
         camera=camera,
@@ -331,6 +328,14 @@ def _init_worker(
         root=root,
         write_depth=write_depth,
     )
+
+
+def _init_pool_worker(*args: Any) -> None:
+    """Worker-process initialiser: one torch thread per process (the processes fill the cores)."""
+    import torch
+
+    torch.set_num_threads(1)
+    _init_worker(*args)
 
 
 def _render_task(task: tuple[int, int]) -> tuple[int, int]:
@@ -497,7 +502,7 @@ def write_dataset(
             if "fork" in mp.get_all_start_methods()
             else mp.get_context()
         )
-        with ctx.Pool(workers, initializer=_init_worker, initargs=init) as pool:
+        with ctx.Pool(workers, initializer=_init_pool_worker, initargs=init) as pool:
             for _ in pool.imap_unordered(_render_task, todo, chunksize=1):
                 bar.update()
     bar.close()
