@@ -1,9 +1,9 @@
 """Embree ray casting of posed meshes: hits, distances, barycentrics, surface attributes.
 
 Embree (embreex) finds the first triangle along each ray and returns its barycentric coordinates
-and hit distance in float32 (relative error ~1e-7: sub-micrometre at these scales); hit points,
-normals and NOCS are interpolated from them in float64, so depth and NOCS agree to well below a
-micrometre. Rays are cast in the model frame of each body, so a mesh's Embree scene is built once
+and hit distance in float32 (relative error ~1e-7: below a micrometre at these scales, a few
+micrometres at grazing incidence; tests/data/test_raycast.py compares with a float64 reference);
+hit points, normals and NOCS are interpolated from them in float64. Rays are cast in the model frame of each body, so a mesh's Embree scene is built once
 (:class:`MeshIntersector`) and reused across poses.
 """
 

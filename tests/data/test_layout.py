@@ -148,11 +148,28 @@ def test_encodings_round_trip():
         np.abs(decode_nocs(encode_nocs(x, m))[:, m] - x[:, m]).max()
         <= 0.5 / 65535 + 1e-9
     )
+    # OpenCV's channel order is the same encoding reversed; values round half up and clip
+    assert np.array_equal(encode_normals(n, m, bgr=True), encode_normals(n, m)[..., ::-1])
+    edge = np.zeros((3, 1, 3))
+    edge[:, 0] = [[2.0, -1.0, 0.5 / 65535], [-3.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    assert encode_nocs(edge, np.ones((1, 3), bool))[0].tolist() == [[65535, 0, 0], [0, 65535, 0], [1, 0, 65535]]
     # 8-bit encodings (real data) decode too
     dec8 = decode_normals((encode_normals(n, m) // 257).astype(np.uint8))
     assert (
         np.degrees(np.arccos(np.clip((dec8[:, m] * n[:, m]).sum(0), -1, 1))).max() < 1.0
     )
+
+
+def test_in_process_render_keeps_the_callers_torch_threads(tmp_path):
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        write_dataset(tmp_path, ["can"], num_frames=1, camera=CAM, progress=False)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
 
 
 def _copy(src, dst):

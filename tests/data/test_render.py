@@ -335,3 +335,12 @@ def test_raw_mosaic_output():
     assert np.median(np.abs(back - f.quad)) < 0.05
     with pytest.raises(ValueError, match="multiples"):
         render_frame("cup", seed=0, camera=SMALL, config=SceneConfig(mosaic="rgb"))
+
+
+def test_rendering_restores_blas_and_torch_threads():
+    from threadpoolctl import threadpool_info
+
+    blas = lambda: [(p["filepath"], p["num_threads"]) for p in threadpool_info() if p["user_api"] == "blas"]
+    before, torch_threads = blas(), torch.get_num_threads()
+    render_frame("cup", seed=0, camera=SMALL)
+    assert blas() == before and torch.get_num_threads() == torch_threads
