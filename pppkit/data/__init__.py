@@ -43,6 +43,7 @@ from .raycast import (
     cast_rays,
     pixel_rays,
 )
+from .sampling import EpochSampler, seed_from
 from .simulator import (
     Frame,
     Scene,
@@ -68,9 +69,11 @@ __all__ = [
     "SAMPLE_KEYS",
     "Body",
     "Camera",
+    "EpochSampler",
     "Environment",
     "Frame",
     "Material",
+    "MeshIntersector",
     "ObjectMeta",
     "ObjectModel",
     "PolarDataModule",
@@ -80,7 +83,6 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "SimulatedPolarDataset",
-    "MeshIntersector",
     "cast_rays",
     "corner_normals",
     "decode_nocs",
@@ -101,6 +103,7 @@ __all__ = [
     "sample_environment",
     "sample_scene",
     "sample_texture",
+    "seed_from",
     "write_dataset",
     "write_frame",
 ]

@@ -11,6 +11,7 @@ from torch.utils.data import DataLoader
 
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .raycast import DEFAULT_CAMERA, Camera
+from .sampling import EpochSampler
 
 __all__ = ["PolarDataModule"]
 
@@ -154,16 +155,18 @@ class PolarDataModule(LightningDataModule):
             if name not in self.datasets:
                 self.datasets[name] = self._make(name)
 
-    def _loader(self, name: str, shuffle: bool) -> DataLoader:
+    def _loader(self, name: str) -> DataLoader:
         if name not in self.datasets:
             self.setup({"train": "fit", "val": "validate", "test": "test"}[name])
         generator = torch.Generator().manual_seed(
             self.seed + {"train": 0, "val": 1, "test": 2}[name]
         )
+        train = name == "train"
         return DataLoader(
             self.datasets[name],
-            batch_size=self.batch_size if name == "train" else self.val_batch_size,
-            shuffle=shuffle,
+            batch_size=self.batch_size if train else self.val_batch_size,
+            # training order and augmentation are functions of (seed, epoch): exact on resume
+            sampler=EpochSampler(len(self.datasets[name]), self.seed) if train else None,
             num_workers=self.num_workers,
             pin_memory=self.pin_memory and torch.cuda.is_available(),
             generator=generator,
@@ -191,13 +194,13 @@ class PolarDataModule(LightningDataModule):
         ]
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader("train", shuffle=True)
+        return self._loader("train")
 
     def val_dataloader(self) -> DataLoader:
-        return self._loader("val", shuffle=False)
+        return self._loader("val")
 
     def test_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
+        return self._loader("test")
 
     def predict_dataloader(self) -> DataLoader:
-        return self._loader("test", shuffle=False)
+        return self._loader("test")

@@ -47,6 +47,7 @@ from .layout import (
 )
 from .materials import Material
 from .raycast import DEFAULT_CAMERA, Camera
+from .sampling import seed_from
 from .simulator import SceneConfig, render_frame
 from .zoo import OBJECT_MATERIALS, ObjectModel, object_from_mesh
 
@@ -279,25 +280,39 @@ class _RoiDataset(Dataset):
         self.bbox_jitter, self.seed = float(bbox_jitter), int(seed)
         self._calls = 0
 
-    def _generator(self, index: int) -> torch.Generator:
-        """Per-sample generator from the seed, the index and (training) the draw history.
+    def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Tensor]:
+        """Sample ``key``: an index, or an ``(index, epoch)`` key of :class:`~pppkit.data.sampling.EpochSampler`."""
+        if isinstance(key, tuple):
+            if len(key) != 2:
+                raise KeyError(f"a sample key is an index or (index, epoch), got {key!r}")
+            index, epoch = int(key[0]), int(key[1])
+        else:
+            index, epoch = int(key), None
+        if not 0 <= index < len(self):
+            raise IndexError(f"index {index} out of range for length {len(self)}")
+        return self._item(index, epoch)
 
-        Test samples are fixed. Training samples take the DataLoader worker's base seed (new every
-        epoch, drawn from the loader's seeded ``generator``) and a per-process call counter (so
-        persistent workers also change their draws between epochs); both are deterministic for a
-        seeded loader, so runs repeat exactly.
+    def _item(self, index: int, epoch: int | None) -> dict[str, Tensor]:
+        raise NotImplementedError
+
+    def _generator(self, index: int, epoch: int | None) -> torch.Generator:
+        """Per-sample generator of the augmentation.
+
+        Test samples are fixed by (seed, index). Training samples add the epoch when the key gives
+        one (:class:`~pppkit.data.sampling.EpochSampler`: a resumed epoch repeats exactly);
+        otherwise the DataLoader worker's base seed (new every epoch, drawn from the loader's
+        seeded ``generator``) and a per-process call counter (so persistent workers also change
+        their draws between epochs), deterministic for a seeded loader.
         """
         state = [self.seed, index]
-        if self.train:
+        if self.train and epoch is not None:
+            state += [1, epoch]
+        elif self.train:
             info = get_worker_info()
             base = (info.seed - info.id) if info is not None else 0
-            state += [base % (2**63), self._calls]
+            state += [0, base % (2**63), self._calls]
             self._calls += 1
-        g = torch.Generator()
-        g.manual_seed(
-            int(np.random.SeedSequence(state).generate_state(1, np.uint64)[0])
-        )
-        return g
+        return torch.Generator().manual_seed(seed_from(*state))
 
     def _sample(
         self,
@@ -313,6 +328,7 @@ class _RoiDataset(Dataset):
         index,
         scene_id,
         im_id,
+        epoch,
     ) -> dict[str, Tensor]:
         return make_sample(
             quad,
@@ -331,7 +347,7 @@ class _RoiDataset(Dataset):
             zoom_scale=self.zoom_scale,
             zoom_shift=self.zoom_shift,
             bbox_jitter=0.0 if self.train else self.bbox_jitter,
-            generator=self._generator(index),
+            generator=self._generator(index, epoch),
             scene_id=scene_id,
             im_id=im_id,
         )
@@ -649,7 +665,7 @@ class PolarPoseDataset(_RoiDataset):
             "nocs": nocs,
         }
 
-    def __getitem__(self, index: int) -> dict[str, Tensor]:
+    def _item(self, index: int, epoch: int | None) -> dict[str, Tensor]:
         fr = self.frames[index]
         data = self.load_frame(index)
         return self._sample(
@@ -665,6 +681,7 @@ class PolarPoseDataset(_RoiDataset):
             index,
             fr["scene_id"],
             fr["im_id"],
+            epoch,
         )
 
 
@@ -741,9 +758,7 @@ class SimulatedPolarDataset(_RoiDataset):
     def __len__(self) -> int:
         return self.length
 
-    def __getitem__(self, index: int) -> dict[str, Tensor]:
-        if not 0 <= index < self.length:
-            raise IndexError(f"index {index} out of range for length {self.length}")
+    def _item(self, index: int, epoch: int | None) -> dict[str, Tensor]:
         obj = self.objects[index % len(self.objects)]
         frame = render_frame(
             obj,
@@ -771,4 +786,5 @@ class SimulatedPolarDataset(_RoiDataset):
             index,
             obj.obj_id,
             index,
+            epoch,
         )

@@ -211,3 +211,52 @@ def test_bad_arguments(small_dataset, tmp_path):
         ].item(),
         1.7,
     )
+
+
+def _epoch_batches(dm, epochs):
+    """Batches of the train loader over ``epochs``, Lightning-style: set_epoch before each pass."""
+    loader = dm.train_dataloader()
+    out = {}
+    for e in epochs:
+        loader.sampler.set_epoch(e)
+        out[e] = list(loader)
+    return out
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_resumed_epoch_repeats_order_and_augmentation_exactly(workers):
+    kw = dict(objects=["cup"], in_size=32, out_size=8, batch_size=2, num_workers=workers, seed=4,
+              train_length=6, camera={"scale": 0.2})
+    straight = _epoch_batches(PolarDataModule(None, **kw), [0, 1, 2])
+    resumed = _epoch_batches(PolarDataModule(None, **kw), [2])  # a new process would do this
+    assert len(resumed[2]) == len(straight[2]) > 1
+    for a, b in zip(straight[2], resumed[2]):
+        for key in ("quad", "roi_center", "roi_size", "nocs", "im_id"):
+            assert torch.equal(a[key], b[key]), key
+    # and the epochs differ from each other (new order and new zoom-in every epoch)
+    ids = {e: torch.cat([b["im_id"] for b in bs]).tolist() for e, bs in straight.items()}
+    assert sorted(ids[0]) == sorted(ids[1]) == sorted(ids[2])
+    centers = {e: torch.cat([b["roi_center"] for b in bs]) for e, bs in straight.items()}
+    assert not torch.equal(centers[1], centers[2])
+
+
+def test_epoch_sampler_and_keys():
+    from pppkit.data import EpochSampler
+
+    s = EpochSampler(10, seed=1)
+    e0, e1 = list(s), list(s)  # without set_epoch every pass is the next epoch
+    assert {e for _, e in e0} == {0} and {e for _, e in e1} == {1}
+    assert sorted(i for i, _ in e0) == list(range(10)) and e0 != e1
+    s.set_epoch(1)
+    assert list(s) == e1 and list(EpochSampler(10, seed=2)) != e0
+    with pytest.raises(ValueError, match="epoch"):
+        s.set_epoch(-1)
+    ds = SimulatedPolarDataset(["can"], length=2, seed=0, camera=DEFAULT_CAMERA.scaled(0.2), in_size=32, out_size=8, train=True)
+    a, b, c = ds[(1, 3)], ds[(1, 3)], ds[(1, 4)]
+    assert torch.equal(a["roi_center"], b["roi_center"]) and not torch.equal(a["roi_center"], c["roi_center"])
+    with pytest.raises(KeyError, match="index, epoch"):
+        ds[(1, 2, 3)]
+    with pytest.raises(IndexError):
+        ds[(2, 0)]
+    with pytest.raises(IndexError):
+        ds[-1]
