@@ -2,13 +2,16 @@
 # CSVs (one per solver) and pictures into the run directory.
 #   pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt
 #   pppkit-eval ckpt=... data=layout data.root=/data/ppp_real/cup
-# The model configuration comes from the checkpoint; `data` gives the test set.
+# The model configuration comes from the checkpoint. The test set is the training run's data
+# (<run>/config.yaml next to checkpoints/) with any data.* overrides on top, unless data=... picks
+# a data config or data_from_run=false (then the composed `data` below).
 defaults:
   - data: simulated
   - pnp: patch
   - _self_
 
 ckpt: ???              # path to a pppkit checkpoint (best.ckpt / last.ckpt)
+data_from_run: true    # evaluate on the training run's data config (see above)
 device: cpu            # cpu | cuda | cuda:0 ...
 seed: 0
 eval:

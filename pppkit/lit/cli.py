@@ -10,7 +10,8 @@ Examples (shell)::
     pppkit-render data.objects=[cup] data.render.frames=200
     pppkit-train experiment=demo
     pppkit-train -m model=pppnet,rgb,polar_rgb data.objects=[cup],[can]
-    pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt
+    pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt          # on the run's own data
+    pppkit-eval ckpt=... data=layout data.root=/data/ppp data.objects=[cup]  # on other data
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ def evaluate(cfg: DictConfig) -> float | None:
     """Evaluate a checkpoint (``conf/eval.yaml``); returns the primary solver's mean ADD(-S) recall at 0.1 d."""
     from pppkit.lit.run import run_eval
 
-    return run_eval(cfg, _run_dir()).score
+    return run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task)).score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="render")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,7 +12,7 @@ from typing import Any
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import Callback, ModelCheckpoint
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.data import build_datamodule, ensure_dataset, object_info
@@ -19,7 +20,17 @@ from pppkit.lit.evaluation import EvalResult, evaluate
 from pppkit.lit.module import PPPLitModule, plain
 from pppkit.lit.report import primary_score, write_report
 
-__all__ = ["EvalOutcome", "FinalCheckpoint", "TrainOutcome", "evaluate_net", "make_trainer", "run_eval", "run_render", "run_train"]
+__all__ = [
+    "EvalOutcome",
+    "FinalCheckpoint",
+    "TrainOutcome",
+    "data_config_from_run",
+    "evaluate_net",
+    "make_trainer",
+    "run_eval",
+    "run_render",
+    "run_train",
+]
 
 
 @dataclass
@@ -184,8 +195,52 @@ def evaluate_net(
     return EvalOutcome(result, report, primary_score(report, str(pnp_cfg["primary"])), {**result.files, **files})
 
 
-def run_eval(cfg: DictConfig, run_dir: str | Path, *, datamodule: Any = None) -> EvalOutcome:
-    """Evaluate ``cfg.ckpt`` on the test split of ``cfg.data`` (sizes from the checkpoint)."""
+def _override_key(override: str) -> str:
+    """The config key of a Hydra override string (``+data.x=1`` -> ``data.x``; ``data=layout`` -> ``data``)."""
+    return override.lstrip("+~").split("=", 1)[0]
+
+
+def data_config_from_run(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
+    """The data config an evaluation of ``cfg.ckpt`` should use, given the command-line overrides.
+
+    The training run's data (``config.yaml`` that ``pppkit-train`` writes in the run directory,
+    the parent of ``checkpoints/``) with the ``data.*`` overrides applied on top; the composed
+    ``cfg.data`` when ``data=...`` chose a data config, when ``cfg.data_from_run`` is false, or
+    (with a warning naming the file) when the run has no ``config.yaml``.
+    """
+    keys = [_override_key(o) for o in overrides if not o.startswith("~")]
+    if not cfg.get("data_from_run", True) or "data" in keys:
+        return cfg.data
+    path = Path(str(cfg.ckpt)).resolve().parent.parent / "config.yaml"
+    if not path.is_file():
+        warnings.warn(
+            f"{path}: no training config next to the checkpoint; evaluating on the composed data "
+            f"config (data.name={cfg.data.get('name')}). Pass data=... to choose one.",
+            stacklevel=2,
+        )
+        return cfg.data
+    run_cfg = OmegaConf.load(path)
+    if "data" not in run_cfg:
+        raise ValueError(f"{path}: no 'data' section (not a pppkit-train config?)")
+    data = run_cfg.data
+    for key in keys:
+        if key.startswith("data."):
+            OmegaConf.update(data, key[len("data.") :], OmegaConf.select(cfg, key), force_add=True)
+    return data
+
+
+def run_eval(
+    cfg: DictConfig, run_dir: str | Path, *, datamodule: Any = None, overrides: Sequence[str] | None = None
+) -> EvalOutcome:
+    """Evaluate ``cfg.ckpt`` on the test split of ``cfg.data`` (sizes from the checkpoint).
+
+    ``overrides`` (the command line, as ``pppkit-eval`` passes them) switch the data config to the
+    training run's (:func:`data_config_from_run`); without them ``cfg.data`` is used as composed.
+    """
+    if overrides is not None:
+        cfg = cfg.copy()
+        with open_dict(cfg):
+            cfg.data = data_config_from_run(cfg, overrides)
     torch.manual_seed(cfg.seed)
     ckpt = load_checkpoint(cfg.ckpt)
     net = net_from_checkpoint(ckpt)

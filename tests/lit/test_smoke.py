@@ -112,3 +112,38 @@ def test_predictor_rejects_unknown_objects(trained):
     predictor = Predictor(out.best_ckpt)
     with pytest.raises(ValueError, match="unknown objects"):
         predictor(torch.rand(4, 3, 32, 32), np.eye(3), [[4, 4, 8, 8]], [99])
+
+
+def test_eval_takes_the_training_runs_data_and_overrides(trained, tmp_path):
+    from pppkit.lit.run import data_config_from_run
+
+    root, _, out = trained
+    ckpt = f"ckpt={out.best_ckpt}"
+    cfg = compose("eval", [ckpt, "data.batch_size=1", "+data.extra=3"])
+    data = data_config_from_run(cfg, [ckpt, "data.batch_size=1", "+data.extra=3"])
+    assert data.name == "smoke" and list(data.objects) == ["can"] and data.root == str(root / "data")
+    assert data.batch_size == 1 and data.extra == 3  # the command line wins
+    chosen = compose("eval", [ckpt, "data=layout"])
+    assert data_config_from_run(chosen, [ckpt, "data=layout"]) is chosen.data
+    off = compose("eval", [ckpt, "data_from_run=false"])
+    assert data_config_from_run(off, [ckpt, "data_from_run=false"]).name == "sim"
+    (tmp_path / "checkpoints").mkdir()
+    moved = tmp_path / "checkpoints" / "best.ckpt"
+    moved.write_bytes(out.best_ckpt.read_bytes())
+    lone = compose("eval", [f"ckpt={moved}"])
+    with pytest.warns(UserWarning, match="config.yaml"):
+        assert data_config_from_run(lone, [f"ckpt={moved}"]).name == "sim"
+
+
+def test_eval_command_line_on_a_run_needs_no_data_overrides(trained, tmp_path):
+    import subprocess
+    import sys
+
+    _, _, out = trained
+    args = [f"ckpt={out.best_ckpt}", "eval.overlays=0", "eval.sheet=0", f"hydra.run.dir={tmp_path}"]
+    code = "from pppkit.lit.cli import evaluate; evaluate()"
+    proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["info"]["num_rois"] == 4  # the smoke run's test split, not the default dataset
+    assert _without_times(report["metrics"]) == _without_times(out.eval.report["metrics"])
