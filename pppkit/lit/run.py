@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -66,6 +67,17 @@ class FinalCheckpoint(Callback):
     def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if not trainer.fast_dev_run and trainer.global_step > 0:
             trainer.save_checkpoint(self.path, weights_only=False)  # collective: every rank calls it, rank 0 writes
+
+
+class _NoLitLoggerTip(logging.Filter):
+    """Drops Lightning's advertisement for its cloud logger, printed at every Trainer start."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "litlogger" not in record.getMessage()
+
+
+_LIGHTNING_INFO = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+_LIGHTNING_INFO.addFilter(_NoLitLoggerTip())
 
 
 def make_trainer(

@@ -109,3 +109,20 @@ def test_checkpoint_is_plain_and_rebuilds_the_net(tmp_path):
     state = {k[4:]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
     for k, v in net.state_dict().items():
         assert torch.equal(v, state[k])
+
+
+def test_trainer_start_prints_no_cloud_logger_tip(tmp_path, caplog):
+    import logging
+
+    import pppkit.lit.run  # noqa: F401  installs the filter
+
+    log = logging.getLogger("lightning.pytorch.utilities.rank_zero")
+    log.addHandler(caplog.handler)
+    try:
+        with caplog.at_level(logging.INFO, logger=log.name):
+            L.Trainer(logger=False, enable_progress_bar=False, accelerator="cpu", default_root_dir=tmp_path)
+    finally:
+        log.removeHandler(caplog.handler)
+    messages = [r.getMessage() for r in caplog.records]
+    assert not any("litlogger" in m for m in messages)
+    assert any("GPU available" in m for m in messages)  # Lightning's other start-up lines still print
