@@ -423,14 +423,19 @@ def _plane_uv(scene: Scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return uv, irr.astype(np.float32)
 
 
+def _illumination(scene: Scene, pattern: np.ndarray) -> np.ndarray:
+    """Slowly varying illumination over the plane, in [0.5, 1.5], from its light pattern (in place)."""
+    lt = scene.plane_light
+    pattern *= lt.color_b[0] - lt.color_a[0]
+    pattern += lt.color_a[0] + 0.5
+    return pattern
+
+
 def _plane_radiance(scene: Scene, points: np.ndarray) -> np.ndarray:
     """Diffuse radiance ``(N, 3)`` of the background plane at points on it ``(N, 3)``."""
     uv, irr = _plane_uv(scene, points)
-    # slowly varying illumination over the plane, in [0.5, 1.5]
-    light = scene.plane_light.pattern(uv)[:, None] * (
-        scene.plane_light.color_b[0] - scene.plane_light.color_a[0]
-    ) + (scene.plane_light.color_a[0] + 0.5)
-    return scene.plane_texture(uv) * light * irr
+    light = _illumination(scene, scene.plane_light.pattern(uv))
+    return scene.plane_texture(uv) * light[:, None] * irr
 
 
 def _plane_radiance_image(scene: Scene, points: np.ndarray) -> np.ndarray:
@@ -438,12 +443,8 @@ def _plane_radiance_image(scene: Scene, points: np.ndarray) -> np.ndarray:
     uv, irr = _plane_uv(scene, points)
     h, w = uv.shape[:2]
     # the illumination varies slowly: evaluate it at 1/4 resolution
-    lt = scene.plane_light
-    light = cv2.resize(
-        lt.pattern(np.ascontiguousarray(uv[::4, ::4])), (w, h), interpolation=cv2.INTER_LINEAR
-    )
-    light *= lt.color_b[0] - lt.color_a[0]
-    light += lt.color_a[0] + 0.5
+    quarter = scene.plane_light.pattern(np.ascontiguousarray(uv[::4, ::4]))
+    light = _illumination(scene, cv2.resize(quarter, (w, h), interpolation=cv2.INTER_LINEAR))
     out = scene.plane_texture.image(uv)
     out *= light
     out *= irr[:, None, None]
