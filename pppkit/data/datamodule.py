@@ -38,6 +38,8 @@ class PolarDataModule(LightningDataModule):
         camera / scene: simulator camera (``Camera`` or mapping; ``scale`` key resamples the default) and
             :class:`~pppkit.data.simulator.SceneConfig` mapping.
         persistent_workers: keep loader workers alive between epochs.
+        test_min_visib_fract: on-disk validation/test instances less visible than this are left out
+            (BOP's ``visib_gt_min``, 0.1), so pppkit's recalls count the targets BOP counts.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
@@ -72,6 +74,7 @@ class PolarDataModule(LightningDataModule):
         scene: Mapping[str, Any] | None = None,
         val_batch_size: int | None = None,
         persistent_workers: bool = False,
+        test_min_visib_fract: float = 0.1,
     ) -> None:
         super().__init__()
         self.root = root
@@ -108,6 +111,7 @@ class PolarDataModule(LightningDataModule):
         self.camera = self._camera(camera)
         self.scene = dict(scene) if scene is not None else None
         self.persistent_workers = bool(persistent_workers)
+        self.test_min_visib_fract = float(test_min_visib_fract)
         self.datasets: dict[str, Any] = {}
 
     @staticmethod
@@ -139,6 +143,7 @@ class PolarDataModule(LightningDataModule):
             train=train,
             bbox="gt" if train else self.test_bbox,
             seed=self.seed,
+            min_visib_fract=0.0 if train else self.test_min_visib_fract,
             **self.roi,
         )
 

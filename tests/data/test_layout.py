@@ -306,3 +306,27 @@ def test_second_call_adds_objects(tmp_path):
     split = load_split(tmp_path)
     assert set(split["train"]) == {"cup", "knife"} and len(split["test"]["knife"]) == 2
     assert len(PolarPoseDataset(tmp_path, "all", in_size=32, out_size=8)) == 5
+
+
+def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_path):
+    from pppkit.data import PolarDataModule, load_split
+
+    root = _copy(small_dataset, tmp_path / "ds")
+    split = load_split(root)
+    test_id, train_id = split["test"]["cup"][0], split["train"]["cup"][0]
+    path = root / "cup" / "scene_gt_info.json"
+    data = json.loads(path.read_text())
+    for im_id in (test_id, train_id):
+        data[str(im_id)][0]["visib_fract"] = 0.05  # below BOP's visib_gt_min
+    path.write_text(json.dumps(data))
+    dm = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0)
+    with pytest.warns(UserWarning, match="visib_fract < 0.1"):
+        dm.setup("test")
+    test_ids = [f["im_id"] for f in dm.datasets["test"].frames]
+    assert test_id not in test_ids and len(test_ids) == len(split["test"]["cup"]) - 1
+    with pytest.warns(UserWarning, match="visib_fract < 0.1"):  # validation uses the test split
+        dm.setup("fit")  # training keeps every instance
+    assert train_id in [f["im_id"] for f in dm.datasets["train"].frames]
+    everything = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
+    everything.setup("test")
+    assert len(everything.datasets["test"]) == len(split["test"]["cup"])

@@ -20,3 +20,4 @@ bbox_jitter: 0.0
 num_points: 1000
 val_split: test
 persistent_workers: false
+test_min_visib_fract: 0.1      # BOP visib_gt_min: less visible val/test instances are not evaluated
