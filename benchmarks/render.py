@@ -98,7 +98,7 @@ def main() -> None:
         f"speedup_{args.workers}_workers": round(statistics.median(parallel) / ref, 3),
         f"write_dataset_fps_{args.workers}_workers": round(write_fps, 3),
         "write_ratio_to_single": round(write_fps / ref, 3),
-        "write_dataset_startup_s": round(start - n_obj / write_fps, 2),
+        "write_dataset_startup_s": round(max(0.0, start - n_obj / write_fps), 2),  # noise can push it below 0
         "write_dataset_1000_frames_s": round(start + (1000 - n_obj) / write_fps, 1),
         "cpu_s_per_frame_single": round(statistics.median(cpu), 4),
         "target_fps_2_workers": 10.0,
