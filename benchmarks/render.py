@@ -42,6 +42,15 @@ def _init() -> None:
         _ = get_object(name).intersector
 
 
+def _cpu_steal() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs from /proc/stat (Linux), None elsewhere."""
+    try:
+        fields = [int(v) for v in open("/proc/stat").readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return fields[7], sum(fields)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--frames", type=int, default=24)
@@ -52,6 +61,7 @@ def main() -> None:
 
     from pppkit.data import OBJECT_NAMES, write_dataset
 
+    steal0 = _cpu_steal()
     _init()
     tasks = [(OBJECT_NAMES[i % len(OBJECT_NAMES)], i) for i in range(args.frames)]
     for task in tasks[: len(OBJECT_NAMES)]:  # warm-up (caches, lazy imports, every object)
@@ -87,6 +97,10 @@ def main() -> None:
     full = statistics.median(write_seconds(big) for _ in range(args.repeats))
     write_fps = (big - 1) * n_obj / (full - start)
 
+    steal1 = _cpu_steal()
+    steal = None  # share of CPU time the hypervisor gave to other guests: > 0.05 makes figures low
+    if steal0 and steal1 and steal1[1] > steal0[1]:
+        steal = round((steal1[0] - steal0[0]) / (steal1[1] - steal0[1]), 3)
     ref = statistics.median(single)
     out = {
         "benchmark": "render",
@@ -103,6 +117,7 @@ def main() -> None:
         "cpu_s_per_frame_single": round(statistics.median(cpu), 4),
         "target_fps_2_workers": 10.0,
         "load_average_1min": round(os.getloadavg()[0], 2),
+        "cpu_steal_fraction": steal,
         "cpus": os.cpu_count(),
         "machine": platform.processor() or platform.machine(),
     }
