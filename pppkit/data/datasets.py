@@ -315,31 +315,11 @@ class _RoiDataset(Dataset):
         return torch.Generator().manual_seed(seed_from(*state))
 
     def _sample(
-        self,
-        quad,
-        mask_visib,
-        normals,
-        nocs,
-        R,
-        t,
-        K,
-        bbox,
-        meta,
-        index,
-        scene_id,
-        im_id,
-        epoch,
+        self, *arrays: Any, index: int, scene_id: int, im_id: int, epoch: int | None
     ) -> dict[str, Tensor]:
+        """:func:`make_sample` of ``arrays`` (its positional inputs) with this dataset's ROI options."""
         return make_sample(
-            quad,
-            mask_visib,
-            normals,
-            nocs,
-            R,
-            t,
-            K,
-            bbox,
-            meta,
+            *arrays,
             in_size=self.in_size,
             out_size=self.out_size,
             padding=self.padding,
@@ -678,10 +658,10 @@ class PolarPoseDataset(_RoiDataset):
             _as_tensor(fr["K"], torch.float64),
             _as_tensor(fr["bbox"]),
             self.metas[fr["obj_id"]],
-            index,
-            fr["scene_id"],
-            fr["im_id"],
-            epoch,
+            index=index,
+            scene_id=fr["scene_id"],
+            im_id=fr["im_id"],
+            epoch=epoch,
         )
 
 
@@ -783,8 +763,8 @@ class SimulatedPolarDataset(_RoiDataset):
             _as_tensor(frame.K, torch.float64),
             _as_tensor(bbox.astype(np.float64)),
             self.metas[obj.obj_id],
-            index,
-            obj.obj_id,
-            index,
-            epoch,
+            index=index,
+            scene_id=obj.obj_id,
+            im_id=index,
+            epoch=epoch,
         )

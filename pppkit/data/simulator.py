@@ -480,6 +480,20 @@ def _cast_into_image(
     return hits, pix[hits.ray]
 
 
+def _view_cos_and_albedo(
+    material: Material,
+    texture: ProceduralTexture | None,
+    points_model: np.ndarray,
+    normals: np.ndarray,
+    d: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``cos`` of the viewing angle ``(N,)`` and the albedo / tint ``(N or 1, 3)`` (texture or material)."""
+    cos_v = np.clip(-np.einsum("ij,ij->i", d, normals), 0.0, 1.0)
+    if texture is None:
+        return cos_v, np.asarray(material.albedo, np.float32)[None]
+    return cos_v, texture(points_model)
+
+
 def _shade_dielectric(
     scene: Scene,
     material: Material,
@@ -490,13 +504,8 @@ def _shade_dielectric(
     d: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Diffuse + specular radiance (S0) of a plastic/ceramic surface."""
-    cos_v = np.clip(-np.einsum("ij,ij->i", d, normals), 0.0, 1.0)
+    cos_v, albedo = _view_cos_and_albedo(material, texture, points_model, normals, d)
     F = fresnel_reflectance(cos_v, material.render_ior.real)[:, None].astype(np.float32)
-    albedo = (
-        np.asarray(material.albedo, np.float32)[None]
-        if texture is None
-        else texture(points_model)
-    )
     diffuse = (1.0 - F) * albedo * scene.env.irradiance(normals) / math.pi
     specular = (
         material.specular
@@ -515,13 +524,8 @@ def _shade_metal(
     normals: np.ndarray,
     d: np.ndarray,
 ) -> np.ndarray:
-    cos_v = np.clip(-np.einsum("ij,ij->i", d, normals), 0.0, 1.0)
+    cos_v, tint = _view_cos_and_albedo(material, texture, points_model, normals, d)
     R = fresnel_reflectance(cos_v, material.render_ior)[:, None].astype(np.float32)
-    tint = (
-        np.asarray(material.albedo, np.float32)[None]
-        if texture is None
-        else texture(points_model)
-    )
     return (
         tint * R * _trace_far(scene, points, _reflect(d, normals), material.roughness)
     ).astype(np.float32)

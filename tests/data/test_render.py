@@ -217,6 +217,15 @@ class _Priors:
 SPHERE_POSE = (np.eye(3), np.array([0.0, 0.0, 0.3]))
 
 
+def _diffuse_dominant(frame, eta):
+    """Priors of a frame, its polarised diffuse and specular parts, and where the diffuse one dominates."""
+    c = frame.components
+    pol_d = c["diffuse"].mean(0) * c["diffuse_dolp"]
+    pol_s = c["specular"].mean(0) * c["specular_dolp"]
+    pr = _Priors(frame, eta)
+    return pr, pol_d, pol_s, frame.mask_visib & (pol_d > 3 * pol_s) & (pr.zenith > 30)
+
+
 def test_render_then_priors_exact_without_noise(sphere_path):
     """Conventions: a purely diffuse (or real-index specular) render inverts to the true normal."""
     diffuse = object_from_mesh(
@@ -258,11 +267,7 @@ def test_diffuse_priors_match_where_diffuse_dominates(sphere_path, seed):
         pose=SPHERE_POSE,
         return_components=True,
     )
-    c = f.components
-    pol_d = c["diffuse"].mean(0) * c["diffuse_dolp"]
-    pol_s = c["specular"].mean(0) * c["specular_dolp"]
-    pr = _Priors(f, 1.5)
-    dom = f.mask_visib & (pol_d > 3 * pol_s) & (pr.zenith > 30)
+    pr, pol_d, pol_s, dom = _diffuse_dominant(f, 1.5)
     assert dom.sum() > 200
     err = pr.err_d()
     assert np.median(err[dom]) < 12.0
@@ -278,11 +283,7 @@ def test_zoo_diffuse_priors(small_camera, seed):
     f = render_frame(
         "teapot", seed=seed, camera=small_camera.scaled(1.5), return_components=True
     )
-    c = f.components
-    pol_d = c["diffuse"].mean(0) * c["diffuse_dolp"]
-    pol_s = c["specular"].mean(0) * c["specular_dolp"]
-    pr = _Priors(f, 1.54)
-    dom = f.mask_visib & (pol_d > 3 * pol_s) & (pr.zenith > 30)
+    pr, _, _, dom = _diffuse_dominant(f, 1.54)
     assert dom.sum() > 300
     assert np.median(pr.err_d()[dom]) < 12.0
 
