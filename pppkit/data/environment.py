@@ -318,6 +318,20 @@ class ProceduralTexture:
                     )
         return out.reshape(p.shape[:-1]).astype(np.float32)
 
+    def _label(self, p: np.ndarray) -> np.ndarray:
+        """Printed label around the z axis at points ``(..., 3)`` -> ``(...)`` in {0, 1}.
+
+        A band ``|z| < 1.5 scale`` holds a panel over the first 40 % of the circumference and
+        one helical stripe that climbs the band once around (printed inverted on the panel):
+        no rotation about z maps the label onto itself, and the stripe's height gives the
+        azimuth from any side.
+        """
+        half = np.float32(1.5 * self.scale)
+        frac = np.mod(np.arctan2(p[..., 1], p[..., 0]) / np.float32(2 * math.pi), 1.0)
+        stripe = np.abs(p[..., 2] - half * (2 * frac - 1)) < 0.25 * half
+        printed = (frac < 0.4) ^ stripe
+        return (printed & (np.abs(p[..., 2]) < half)).astype(np.float32)
+
     def pattern(self, points: np.ndarray) -> np.ndarray:
         """Mixing weight of ``color_b`` ``(...)`` in [0, 1] at ``points (..., D)`` (float32)."""
         p = np.asarray(points, dtype=np.float32)
@@ -336,13 +350,7 @@ class ProceduralTexture:
                 % 2
             ).astype(np.float32)
         elif self.kind == "label":
-            ang = np.arctan2(p[..., 1], p[..., 0])
-            band = np.abs(p[..., 2]) < self.scale * 1.5
-            m = np.where(
-                band,
-                0.5 + 0.5 * np.sign(np.sin(3 * ang + 4 * p[..., 2] / self.scale)),
-                0.0,
-            )
+            m = self._label(p)
         elif self.kind == "wood":
             along = p @ (
                 self.direction[: p.shape[-1]] * (8 * math.pi / self.scale)

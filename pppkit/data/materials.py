@@ -26,7 +26,8 @@ class Material:
         albedo: linear RGB diffuse albedo (diffuse) or reflectance tint (metal) or per-centimetre
             transmittance colour (transparent), each in [0, 1].
         texture: procedural texture multiplying ``albedo``: ``None``, ``"stripes"``, ``"checker"``,
-            ``"noise"`` or ``"label"``.
+            ``"noise"`` or ``"label"`` (a printed band about the model z axis with no rotational
+            symmetry: a labelled body of revolution is not symmetric).
         specular: weight of the specular lobe of a diffuse material (1 = physical Fresnel weight).
         roughness: angular blur (radians) of the environment seen in the specular lobe.
 

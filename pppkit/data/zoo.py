@@ -438,7 +438,10 @@ _BUILDERS = {
     "knife": _knife,
     "bottle": _bottle,
 }
-_SYMMETRIES = {"can": _SYM_AXIS_Z, "bottle": _SYM_AXIS_Z}
+# As the paper's models_info: only the bottle is symmetric. The other revolved shape, the can,
+# carries a label with no rotational symmetry (``ProceduralTexture`` kind ``"label"``), the cup's
+# stripes and handle and the teapot's spout and handle break their axes: ADD, not ADD-S.
+_SYMMETRIES = {"bottle": _SYM_AXIS_Z}
 
 
 def _models_info(
@@ -517,7 +520,9 @@ def get_object(
     Example:
         >>> can = get_object("can")
         >>> can.obj_id, can.symmetric, can.points.shape
-        (3, True, (1000, 3))
+        (3, False, (1000, 3))
+        >>> get_object("bottle").info["symmetries_continuous"][0]["axis"]
+        [0.0, 0.0, 1.0]
         >>> bool(abs(can.extents[2] - 0.122) < 1e-6)
         True
     """

@@ -4,14 +4,23 @@ import numpy as np
 import pytest
 import trimesh
 
+from scipy.spatial.transform import Rotation
+
 from pppkit.data import (
+    DEFAULT_CAMERA,
     OBJECT_NAMES,
     Material,
+    ObjectMeta,
+    SceneConfig,
     corner_normals,
     get_object,
     object_from_mesh,
+    render_frame,
 )
 from pppkit.losses import symmetry_transforms
+
+HALF = DEFAULT_CAMERA.scaled(0.5)  # 306 x 256: the can is about 80 px tall at 0.3 m
+NO_CLUTTER = SceneConfig(num_clutter=(0, 0))
 
 # realistic sizes (metres): longest side ranges
 SIZES = {
@@ -48,8 +57,44 @@ def test_zoo_objects(name):
     assert obj.diameter <= np.linalg.norm(obj.extents) + 1e-9
 
 
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_only_the_bottle_is_symmetric(name):
+    # the paper's models_info: the bottle alone has a symmetry (ADD-S); every other object uses ADD
+    obj = get_object(name)
+    symmetric = name == "bottle"
+    assert obj.symmetric is symmetric
+    assert ("symmetries_continuous" in obj.info) is symmetric
+    assert "symmetries_discrete" not in obj.info
+    meta = ObjectMeta.from_object(obj)  # what the datasets hand to the loss and the metric
+    assert meta.symmetric is symmetric
+    assert meta.sym_R.shape[0] == (315 if symmetric else 1)
+
+
+def _turned_render(obj, angle: float):
+    """Half-resolution render with the object turned by ``angle`` about its symmetry axis (else z)."""
+    axis = np.asarray(obj.info.get("symmetries_continuous", [{"axis": [0, 0, 1]}])[0]["axis"], float)
+    R = (Rotation.from_euler("x", -100, degrees=True) * Rotation.from_rotvec(angle * axis)).as_matrix()
+    return render_frame(obj, seed=7, camera=HALF, config=NO_CLUTTER, pose=(R, np.array([0.0, 0.0, 0.3])))
+
+
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_appearance_matches_symmetry(name):
+    # turns of 2 pi / 3 and pi (whole steps of the 72-section revolved meshes): a symmetric object
+    # renders the same image, a non-symmetric one (the can's label included) a clearly different one
+    obj = get_object(name)
+    ref = _turned_render(obj, 0.0)
+    for angle in (2 * math.pi / 3, math.pi):
+        turned = _turned_render(obj, angle)
+        pix = ref.mask_visib | turned.mask_visib
+        a, b = ref.quad.mean((0, 1))[pix], turned.quad.mean((0, 1))[pix]
+        change = float(np.abs(a - b).mean() / a.mean())
+        if obj.symmetric:
+            assert change < 0.005, (name, angle, change)
+        else:
+            assert change > 0.04, (name, angle, change)
+
+
 def test_symmetries_and_materials():
-    assert {n for n in OBJECT_NAMES if get_object(n).symmetric} == {"can", "bottle"}
     R, t = symmetry_transforms(get_object("bottle").info)
     assert R.shape == (315, 3, 3)
     # the continuous symmetry maps the bottle's surface onto itself
