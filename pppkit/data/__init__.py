@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
 from .datasets import (
     SAMPLE_KEYS,
     ObjectMeta,
@@ -63,6 +64,7 @@ from .zoo import (
 )
 
 __all__ = [
+    "AUGMENT_KEYS",
     "DEFAULT_CAMERA",
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
@@ -76,6 +78,7 @@ __all__ = [
     "MeshIntersector",
     "ObjectMeta",
     "ObjectModel",
+    "PhotometricAugment",
     "PolarDataModule",
     "PolarPoseDataset",
     "ProceduralTexture",
@@ -83,6 +86,7 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "SimulatedPolarDataset",
+    "add_sensor_noise",
     "cast_rays",
     "corner_normals",
     "decode_nocs",

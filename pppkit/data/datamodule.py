@@ -9,6 +9,7 @@ import torch
 from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader
 
+from .augment import PhotometricAugment
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .raycast import DEFAULT_CAMERA, Camera
 from .sampling import EpochSampler
@@ -40,6 +41,9 @@ class PolarDataModule(LightningDataModule):
         persistent_workers: keep loader workers alive between epochs.
         test_min_visib_fract: on-disk validation/test instances less visible than this are left out
             (BOP's ``visib_gt_min``, 0.1), so pppkit's recalls count the targets BOP counts.
+        augment: photometric augmentation of the training samples only: a mapping of
+            :class:`~pppkit.data.augment.PhotometricAugment` keys (``gain``, ``white_balance``,
+            ``shot_noise``, ``read_noise``, ``bits``, ``prob``), or ``None`` for none.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
@@ -47,7 +51,7 @@ class PolarDataModule(LightningDataModule):
         >>> dm.setup("fit")
         >>> batch = next(iter(dm.train_dataloader()))
         >>> batch["quad"].shape, batch["sym_R"].shape
-        (torch.Size([2, 4, 3, 32, 32]), torch.Size([2, 315, 3, 3]))
+        (torch.Size([2, 4, 3, 32, 32]), torch.Size([2, 1, 3, 3]))
     """
 
     def __init__(
@@ -75,6 +79,7 @@ class PolarDataModule(LightningDataModule):
         val_batch_size: int | None = None,
         persistent_workers: bool = False,
         test_min_visib_fract: float = 0.1,
+        augment: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
         self.root = root
@@ -112,6 +117,7 @@ class PolarDataModule(LightningDataModule):
         self.scene = dict(scene) if scene is not None else None
         self.persistent_workers = bool(persistent_workers)
         self.test_min_visib_fract = float(test_min_visib_fract)
+        self.augment = PhotometricAugment.from_any(augment)
         self.datasets: dict[str, Any] = {}
 
     @staticmethod
@@ -133,6 +139,7 @@ class PolarDataModule(LightningDataModule):
                 camera=self.camera,
                 config=self.scene,
                 train=train,
+                augment=self.augment if train else None,
                 **self.roi,
             )
         split = "train" if train else (self.val_split if stage == "val" else "test")
@@ -144,6 +151,7 @@ class PolarDataModule(LightningDataModule):
             bbox="gt" if train else self.test_bbox,
             seed=self.seed,
             min_visib_fract=0.0 if train else self.test_min_visib_fract,
+            augment=self.augment if train else None,
             **self.roi,
         )
 

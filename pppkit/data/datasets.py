@@ -37,6 +37,7 @@ from pppkit.io import (
 )
 from pppkit.losses import pad_symmetries, symmetry_transforms
 
+from .augment import PhotometricAugment
 from .layout import (
     ANGLE_SUFFIXES,
     decode_nocs,
@@ -250,7 +251,7 @@ def make_sample(
 
 
 class _RoiDataset(Dataset):
-    """Shared ROI options and per-sample seeding."""
+    """Shared ROI options, per-sample seeding and the photometric augmentation of training samples."""
 
     def __init__(
         self,
@@ -262,6 +263,7 @@ class _RoiDataset(Dataset):
         zoom_shift: float,
         bbox_jitter: float,
         seed: int,
+        augment: PhotometricAugment | Mapping[str, Any] | None = None,
     ) -> None:
         if in_size < 1 or out_size < 1:
             raise ValueError(
@@ -278,6 +280,9 @@ class _RoiDataset(Dataset):
             float(zoom_shift),
         )
         self.bbox_jitter, self.seed = float(bbox_jitter), int(seed)
+        if augment is not None and not self.train:
+            raise ValueError("augment applies to training samples only, got an augment with train=False")
+        self.augment = PhotometricAugment.from_any(augment)
         self._calls = 0
 
     def __getitem__(self, key: int | tuple[int, int]) -> dict[str, Tensor]:
@@ -318,7 +323,8 @@ class _RoiDataset(Dataset):
         self, *arrays: Any, index: int, scene_id: int, im_id: int, epoch: int | None
     ) -> dict[str, Tensor]:
         """:func:`make_sample` of ``arrays`` (its positional inputs) with this dataset's ROI options."""
-        return make_sample(
+        generator = self._generator(index, epoch)
+        sample = make_sample(
             *arrays,
             in_size=self.in_size,
             out_size=self.out_size,
@@ -327,10 +333,13 @@ class _RoiDataset(Dataset):
             zoom_scale=self.zoom_scale,
             zoom_shift=self.zoom_shift,
             bbox_jitter=0.0 if self.train else self.bbox_jitter,
-            generator=self._generator(index, epoch),
+            generator=generator,
             scene_id=scene_id,
             im_id=im_id,
         )
+        if self.augment is None:
+            return sample
+        return {**sample, "quad": self.augment(sample["quad"], generator)}
 
 
 def _as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> Tensor:
@@ -351,6 +360,8 @@ class PolarPoseDataset(_RoiDataset):
         bbox_jitter: test-time box jitter (fraction of the box size).
         num_points: model points sampled per object (seeded).
         seed: seed for points and augmentation.
+        augment: photometric augmentation of training samples (``train``): a
+            :class:`~pppkit.data.augment.PhotometricAugment`, its config mapping, or ``None``.
         models_root: folder with ``models_info.json`` and ``obj_{id:06d}.ply`` (default ``root/models``).
         scene_gt_unit: unit of ``cam_t_m2c`` (``"m"``: PPP-Net layout; ``"mm"``: BOP).
         camera: camera when an object folder has no ``scene_camera.json`` (default: the paper's).
@@ -379,6 +390,7 @@ class PolarPoseDataset(_RoiDataset):
         bbox_jitter: float = 0.0,
         num_points: int = 1000,
         seed: int = 0,
+        augment: PhotometricAugment | Mapping[str, Any] | None = None,
         models_root: str | Path | None = None,
         scene_gt_unit: str = "m",
         camera: Camera | None = None,
@@ -395,6 +407,7 @@ class PolarPoseDataset(_RoiDataset):
             zoom_shift,
             bbox_jitter,
             seed,
+            augment=augment,
         )
         self.root = Path(root)
         if not self.root.is_dir():
@@ -689,6 +702,8 @@ class SimulatedPolarDataset(_RoiDataset):
         camera: :class:`Camera` (default: the paper's 612x512; use ``DEFAULT_CAMERA.scaled(0.5)`` to go faster).
         config: :class:`SceneConfig` or mapping.
         in_size / out_size / padding / train / zoom_scale / zoom_shift / bbox_jitter: ROI options.
+        augment: photometric augmentation of training samples (``train``): a
+            :class:`~pppkit.data.augment.PhotometricAugment`, its config mapping, or ``None``.
         num_points: model points per object.
         sym_max_step: continuous symmetry discretisation.
 
@@ -714,11 +729,12 @@ class SimulatedPolarDataset(_RoiDataset):
         zoom_scale: tuple[float, float] = (0.75, 1.25),
         zoom_shift: float = 0.25,
         bbox_jitter: float = 0.0,
+        augment: PhotometricAugment | Mapping[str, Any] | None = None,
         num_points: int = 1000,
         sym_max_step: float = 0.01,
     ) -> None:
         super().__init__(
-            in_size, out_size, padding, train, zoom_scale, zoom_shift, bbox_jitter, seed
+            in_size, out_size, padding, train, zoom_scale, zoom_shift, bbox_jitter, seed, augment=augment
         )
         if length < 0:
             raise ValueError(f"length must be >= 0, got {length}")
