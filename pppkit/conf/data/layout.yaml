@@ -21,3 +21,6 @@ num_points: 1000
 val_split: test
 persistent_workers: false
 test_min_visib_fract: 0.1      # BOP visib_gt_min: less visible val/test instances are not evaluated
+augment: null                  # photometric augmentation of training samples, e.g. {gain: [0.7, 1.4],
+                               # white_balance: 0.1, shot_noise: 1.0e-4, read_noise: 2.5e-4, bits: 8, prob: 1.0}
+                               # (pppkit.data.PhotometricAugment; docs/simulator.md)
