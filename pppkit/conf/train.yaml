@@ -10,17 +10,12 @@ defaults:
   - data: simulated
   - pnp: patch
   - trainer: cpu
+  - optim: adam        # adam (paper: lr 1e-4) | adamw; or any torch optimizer via optim._target_
+  - scheduler: step    # step (paper: halved every 50 epochs) | cosine | flat_cosine
   - _self_
   - experiment: null
 
 seed: 0
-optim:                 # Adam as in the paper
-  lr: 1.0e-4
-  betas: [0.9, 0.999]
-  weight_decay: 0.0
-scheduler:             # lr halved every 50 epochs (StepLR, stepped once per epoch)
-  step_size: 50
-  gamma: 0.5
 loss:                  # kwargs of pppkit.losses.PoseLoss / GeometryLoss (term weights)
   pose: {}
   geometry: {}

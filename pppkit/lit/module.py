@@ -1,4 +1,4 @@
-"""LightningModule of PPP-Net: the paper's loss, Adam + step decay, validation with both solvers."""
+"""LightningModule of PPP-Net: the paper's loss, a configurable optimizer and schedule, validation with both solvers."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import torch
 from torch import Tensor
 
 from pppkit.lit.inference import METHODS, predict_rois
+from pppkit.lit.schedules import build_optimizer, build_scheduler
 from pppkit.losses import GeometryLoss, PoseLoss
 from pppkit.metrics import PoseEvaluator
 from pppkit.models import PPPNet
@@ -76,8 +77,11 @@ class PPPLitModule(L.LightningModule):
             ``encoder_depth``, ``decoder_width``, ``in_size``, ``out_size``, ...).
         objects: per-object facts the Predictor needs at inference, a list of dicts with
             ``obj_id``, ``name``, ``eta``, ``extents`` (3 floats, metres), ``diameter``, ``symmetric``.
-        optim: Adam settings ``lr`` (paper 1e-4), ``betas``, ``weight_decay``.
-        scheduler: StepLR settings ``step_size`` (epochs, paper 50) and ``gamma`` (paper 0.5).
+        optim: optimizer config, ``_target_`` + keyword arguments (``conf/optim``; default the
+            paper's Adam, lr 1e-4).
+        scheduler: learning-rate schedule config, ``_target_`` + keyword arguments + ``interval``
+            (``conf/scheduler``; default the paper's StepLR, halved every 50 epochs); factories
+            with a ``total_steps`` argument get the fit's optimisation steps.
         loss: ``{"pose": PoseLoss kwargs, "geometry": GeometryLoss kwargs}``.
         pnp: ``primary`` solver, ``methods`` evaluated and ``ransac`` kwargs of ``dense_ransac_pnp``.
 
@@ -99,8 +103,8 @@ class PPPLitModule(L.LightningModule):
             {
                 "model": dict(model or {}),
                 "objects": list(objects or []),
-                "optim": {"lr": 1e-4, "betas": [0.9, 0.999], "weight_decay": 0.0, **dict(optim or {})},
-                "scheduler": {"step_size": 50, "gamma": 0.5, **dict(scheduler or {})},
+                "optim": _with_defaults(optim, PAPER_OPTIMIZER),
+                "scheduler": _with_defaults(scheduler, PAPER_SCHEDULER),
                 "loss": {"pose": {}, "geometry": {}, **dict(loss or {})},
                 "pnp": {"primary": "patch", "methods": list(METHODS), "ransac": {}, **dict(pnp or {})},
             }
@@ -173,10 +177,25 @@ class PPPLitModule(L.LightningModule):
 
     # ------------------------------------------------------------------ optimisation
     def configure_optimizers(self) -> dict[str, Any]:
-        o, s = self.hparams["optim"], self.hparams["scheduler"]
-        optimizer = torch.optim.Adam(self.parameters(), lr=o["lr"], betas=tuple(o["betas"]), weight_decay=o["weight_decay"])
-        scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=int(s["step_size"]), gamma=float(s["gamma"]))
-        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "epoch"}}
+        optimizer = build_optimizer(self.hparams["optim"], self.parameters())
+        total = int(self.trainer.estimated_stepping_batches) if self._trainer is not None else 1
+        return {"optimizer": optimizer, "lr_scheduler": build_scheduler(self.hparams["scheduler"], optimizer, max(1, total))}
+
+
+#: The paper's recipe (Adam, lr 1e-4; lr halved every 50 epochs), used for keys a config leaves out.
+PAPER_OPTIMIZER = {"_target_": "torch.optim.Adam", "lr": 1e-4, "betas": [0.9, 0.999], "weight_decay": 0.0}
+PAPER_SCHEDULER = {"_target_": "torch.optim.lr_scheduler.StepLR", "step_size": 50, "gamma": 0.5, "interval": "epoch"}
+
+
+def _with_defaults(cfg: Mapping[str, Any] | None, paper: Mapping[str, Any]) -> dict[str, Any]:
+    """``cfg`` over the paper's settings when it names the paper's class (or none); else ``cfg`` alone.
+
+    The defaults only fill in keys of the same class: AdamW's config must not inherit StepLR's ``step_size``.
+    """
+    cfg = dict(cfg or {})
+    if cfg.get("_target_", paper["_target_"]) == paper["_target_"]:
+        return {**paper, **cfg}
+    return cfg
 
 
 def metric_summary(result: Mapping[str, Any]) -> dict[str, float]:

@@ -16,6 +16,7 @@ from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
+from pppkit.lit.curves import plot_learning_curve
 from pppkit.lit.data import build_datamodule, ensure_dataset, object_info
 from pppkit.lit.evaluation import EvalResult, evaluate
 from pppkit.lit.module import PPPLitModule, plain
@@ -31,6 +32,7 @@ __all__ = [
     "run_eval",
     "run_render",
     "run_train",
+    "selection_note",
 ]
 
 
@@ -91,6 +93,11 @@ def make_trainer(
     ``save_last`` only refreshes ``last`` when a top-k checkpoint was saved).
     """
     ck = cfg.checkpoint
+    if ck.monitor is not None and not str(ck.monitor).startswith("val/"):
+        raise ValueError(
+            f"checkpoint.monitor must be a validation figure (val/...), got {ck.monitor!r}: "
+            "the checkpoint is chosen on the validation split, the test split is evaluated once after training"
+        )
     common = dict(dirpath=run_dir / "checkpoints", auto_insert_metric_name=False, enable_version_counter=False)
     best = None
     if ck.monitor is not None:
@@ -159,12 +166,38 @@ def run_train(
         run_dir, best, last, None if score is None else float(score), trainer.global_step, dict(trainer.callback_metrics)
     )
     ckpt = best or last
+    metrics_csv = run_dir / "logs" / "metrics.csv"
+    if trainer.is_global_zero and metrics_csv.is_file():
+        plot_learning_curve(metrics_csv, run_dir / "learning_curve.png", val_key=f"val/{cfg.pnp.primary}/add_s@0.1d")
     if cfg.eval_after_fit and ckpt is not None and trainer.is_global_zero:
-        net = net_from_checkpoint(load_checkpoint(ckpt))
+        loaded = load_checkpoint(ckpt)
+        net = net_from_checkpoint(loaded)
+        meta = {
+            "checkpoint": str(ckpt),
+            "global_step": int(loaded.get("global_step", -1)),
+            "checkpoint_selected_by": selection_note(cfg, ckpt == best, outcome.best_score),
+        }
         outcome.eval = evaluate_net(
-            net, datamodule, cfg.eval, cfg.pnp, run_dir / "eval", objects=module.hparams["objects"], meta={"checkpoint": str(ckpt)}
+            net, datamodule, cfg.eval, cfg.pnp, run_dir / "eval", objects=module.hparams["objects"], meta=meta
         )
     return outcome
+
+
+def selection_note(cfg: DictConfig, is_best: bool, score: float | None) -> str:
+    """How the evaluated checkpoint was chosen, for the report (the split that chose it, or none).
+
+    Example:
+        >>> cfg = OmegaConf.create({"checkpoint": {"monitor": "val/patch/add_s@0.1d", "mode": "max"}, "data": {"val_split": "val"}})
+        >>> selection_note(cfg, True, 0.5)
+        "best val/patch/add_s@0.1d (max) on the 'val' split: 0.5000"
+        >>> selection_note(cfg, False, None)
+        'last training state (no validation monitor chose it)'
+    """
+    if not is_best:
+        return "last training state (no validation monitor chose it)"
+    split = cfg.data.get("val_split", "val")
+    value = "n/a" if score is None else f"{score:.4f}"
+    return f"best {cfg.checkpoint.monitor} ({cfg.checkpoint.mode}) on the {split!r} split: {value}"
 
 
 def evaluate_net(

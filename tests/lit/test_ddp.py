@@ -22,6 +22,7 @@ def test_ddp_spawn_two_processes_reduce_validation_metrics(tmp_path):
             "trainer.strategy=ddp_spawn",
             "trainer.sync_batchnorm=false",
             "trainer.max_epochs=1",
+            "trainer.val_check_interval=null",
             "trainer.check_val_every_n_epoch=1",
             "trainer.limit_train_batches=1",
             "trainer.precision=32-true",

@@ -63,7 +63,11 @@ def _train_cfg(epochs: int, resume: str | None = None):
         "experiment=demo",
         *TINY,
         f"trainer.max_epochs={epochs}",
+        "trainer.max_steps=-1",
+        "trainer.val_check_interval=null",
         "trainer.check_val_every_n_epoch=1",
+        "optim=adam",
+        "scheduler=step",
         "optim.lr=1e-3",
         "scheduler.step_size=1",  # lr changes every epoch: the scheduler state must resume too
         "eval_after_fit=false",

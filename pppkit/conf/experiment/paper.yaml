@@ -7,12 +7,9 @@
 defaults:
   - override /model: pppnet
   - override /trainer: gpu
+  - override /optim: adam
+  - override /scheduler: step
 
-optim:
-  lr: 1.0e-4
-scheduler:
-  step_size: 50
-  gamma: 0.5
 trainer:
   max_epochs: 200
   check_val_every_n_epoch: 10

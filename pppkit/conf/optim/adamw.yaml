@@ -1,0 +1,5 @@
+# AdamW (decoupled weight decay), used by the CPU demo recipe.
+_target_: torch.optim.AdamW
+lr: 1.0e-3
+betas: [0.9, 0.999]
+weight_decay: 1.0e-2
