@@ -56,6 +56,7 @@ __all__ = [
     "render_frame",
     "render_scene",
     "sample_scene",
+    "upright_rotation",
 ]
 
 
@@ -79,6 +80,11 @@ class SceneConfig:
         mosaic: ``None`` or a pattern for :func:`pppkit.polar.mosaic` (``"rgb"``), adds ``Frame.raw``.
         max_interfaces: refraction events traced through transparent objects.
         min_visib_fract: occluding clutter is removed when less of the target than this stays visible.
+        rotation: ``"uniform"`` (any rotation, uniform on SO(3)) or ``"upright"`` (tabletop views:
+            the model's +z axis is the table's up, turned by a uniform yaw about it, seen from an
+            ``elevation`` above the table plane, with a camera roll up to ``roll``).
+        elevation: range of the camera's elevation above the table plane (radians; ``"upright"``).
+        roll: largest camera roll about the optical axis (radians; ``"upright"``).
     """
 
     distance: tuple[float, float] = (0.25, 0.5)
@@ -96,6 +102,9 @@ class SceneConfig:
     mosaic: str | None = None
     max_interfaces: int = 6
     min_visib_fract: float = 0.3
+    rotation: str = "uniform"
+    elevation: tuple[float, float] = (math.radians(15.0), math.radians(75.0))
+    roll: float = math.radians(15.0)
 
     @classmethod
     def from_any(cls, config: SceneConfig | Mapping[str, Any] | None) -> SceneConfig:
@@ -133,6 +142,10 @@ class SceneConfig:
             raise ValueError(
                 f"distance must be an increasing positive range, got {self.distance}"
             )
+        if self.rotation not in ("uniform", "upright"):
+            raise ValueError(f"rotation must be 'uniform' or 'upright', got {self.rotation!r}")
+        if not -math.pi / 2 <= self.elevation[0] <= self.elevation[1] <= math.pi / 2:
+            raise ValueError(f"elevation must be an increasing range in [-pi/2, pi/2], got {self.elevation}")
 
 
 @dataclass
@@ -296,6 +309,33 @@ def _random_rotation(rng: np.random.Generator) -> np.ndarray:
     return Rotation.from_quat(rng.normal(size=4)).as_matrix()
 
 
+def upright_rotation(yaw: float, elevation: float, roll: float) -> np.ndarray:
+    """Model-to-camera rotation of an object standing on a table (model +z = the table's up).
+
+    The object is turned by ``yaw`` about its up axis, the camera looks at it from ``elevation``
+    above the table plane (0: from the side, π/2: from straight above) and is rolled by ``roll``
+    about its optical axis. In the camera frame (x right, y down, z forward) the up axis is
+    ``Rz(roll) · (0, −cos e, −sin e)``: toward the top of the image and toward the camera.
+
+    Example:
+        >>> (upright_rotation(0.0, np.pi / 2, 0.0) @ [0, 0, 1]).round(6) + 0.0   # seen from above
+        array([ 0.,  0., -1.])
+        >>> (upright_rotation(0.0, 0.0, 0.0) @ [0, 0, 1]).round(6) + 0.0         # from the side
+        array([ 0., -1.,  0.])
+    """
+    tilt = Rotation.from_euler("x", math.pi / 2 + elevation)
+    return (Rotation.from_euler("z", roll) * tilt * Rotation.from_euler("z", yaw)).as_matrix()
+
+
+def _sample_rotation(rng: np.random.Generator, config: SceneConfig) -> np.ndarray:
+    if config.rotation == "uniform":
+        return _random_rotation(rng)
+    yaw = rng.uniform(0.0, 2 * math.pi)
+    elevation = rng.uniform(*config.elevation)
+    roll = rng.uniform(-config.roll, config.roll)
+    return upright_rotation(yaw, elevation, roll)
+
+
 def sample_scene(
     obj: ObjectModel,
     rng: np.random.Generator,
@@ -316,7 +356,7 @@ def sample_scene(
         A :class:`Scene`.
     """
     if pose is None:
-        R = _random_rotation(rng)
+        R = _sample_rotation(rng, config)
         z = rng.uniform(*config.distance)
         m = config.center_margin
         u = rng.uniform(m, 1 - m) * camera.width

@@ -345,3 +345,37 @@ def test_rendering_restores_blas_and_torch_threads():
     before, torch_threads = blas(), torch.get_num_threads()
     render_frame("cup", seed=0, camera=SMALL)
     assert blas() == before and torch.get_num_threads() == torch_threads
+
+
+def test_upright_rotation_geometry():
+    from pppkit.data.simulator import upright_rotation
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        yaw, el, roll = rng.uniform(0, 2 * np.pi), rng.uniform(-1.5, 1.5), rng.uniform(-0.5, 0.5)
+        R = upright_rotation(yaw, el, roll)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-12) and np.linalg.det(R) == pytest.approx(1.0)
+        up = R @ np.array([0.0, 0.0, 1.0])
+        # the table's up leans toward the camera by the elevation and points to the image top, turned by the roll
+        assert -up[2] == pytest.approx(np.sin(el))
+        assert np.arctan2(up[0], -up[1]) == pytest.approx(roll)
+    # yaw turns about the model's own up axis: the up axis does not move
+    assert np.allclose(upright_rotation(0.3, 0.5, 0.1) @ [0, 0, 1], upright_rotation(2.0, 0.5, 0.1) @ [0, 0, 1])
+
+
+def test_upright_scenes_keep_the_sampled_elevation_range():
+    from pppkit.data import SceneConfig, get_object
+    from pppkit.data.simulator import sample_scene
+
+    config = SceneConfig(rotation="upright", elevation=(np.radians(20), np.radians(60)), roll=np.radians(10))
+    obj = get_object("teapot")
+    sines = []
+    for seed in range(30):
+        scene = sample_scene(obj, np.random.default_rng(seed), config=config)
+        sines.append(-(scene.R @ [0.0, 0.0, 1.0])[2])
+    assert np.sin(np.radians(20)) - 1e-9 <= min(sines) and max(sines) <= np.sin(np.radians(60)) + 1e-9
+    assert max(sines) - min(sines) > 0.3  # the range is used, not one view
+    uniform = [-(sample_scene(obj, np.random.default_rng(s)).R @ [0.0, 0.0, 1.0])[2] for s in range(30)]
+    assert min(uniform) < 0.0  # uniform rotations also show the object from below
+    with pytest.raises(ValueError, match="rotation"):
+        SceneConfig(rotation="tabletop")
