@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -9,8 +10,10 @@ import torch
 from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader
 
+from .cache import FrameCache
 from .augment import PhotometricAugment
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
+from .layout import load_split, with_validation
 from .raycast import DEFAULT_CAMERA, Camera
 from .sampling import EpochSampler
 
@@ -20,8 +23,11 @@ __all__ = ["PolarDataModule"]
 class PolarDataModule(LightningDataModule):
     """Train/val/test loaders yielding the batch dicts of ``docs/architecture.md``.
 
-    With ``root`` set, reads the on-disk layout (``split.json``: train / test; validation uses the
-    test split unless ``val_split`` says otherwise); with ``root=None``, renders on the fly
+    With ``root`` set, reads the on-disk layout (``split.json``: train / val / test). Validation
+    uses the ``"val"`` frames, drawn from the training frames and disjoint from the frames fitted
+    and from test; for a ``split.json`` without ``"val"`` (real data) they are derived from the
+    training frames by the same hash rule (:func:`~pppkit.data.layout.with_validation`,
+    ``val_fraction``) and left out of fitting. With ``root=None``, renders on the fly
     (``train_length`` / ``val_length`` / ``test_length`` samples, disjoint seeds).
 
     Args:
@@ -34,7 +40,10 @@ class PolarDataModule(LightningDataModule):
         padding / zoom_scale / zoom_shift: ROI padding and dynamic zoom-in (training).
         test_bbox: ``"gt"`` or ``"pred"`` (``pred_bbox.json``) boxes at validation/test; bbox_jitter: test-time jitter.
         num_points: model points per object.
-        val_split: on-disk split used for validation (``"test"`` by default, as the paper has no val split).
+        val_split: on-disk split used for validation: ``"val"`` (default) or ``"test"`` (warns: choosing
+            the checkpoint on the test split biases the test results).
+        val_fraction: fraction of the training frames held out for validation where ``split.json``
+            has no ``"val"``, in ``[0, 1)``.
         train_length / val_length / test_length: simulator sizes.
         camera / scene: simulator camera (``Camera`` or mapping; ``scale`` key resamples the default) and
             :class:`~pppkit.data.simulator.SceneConfig` mapping.
@@ -44,14 +53,19 @@ class PolarDataModule(LightningDataModule):
         augment: photometric augmentation of the training samples only: a mapping of
             :class:`~pppkit.data.augment.PhotometricAugment` keys (``gain``, ``white_balance``,
             ``shot_noise``, ``read_noise``, ``bits``, ``prob``), or ``None`` for none.
+        cache_bytes: byte budget of the in-memory cache of decoded frames shared by the on-disk
+            train and val datasets (0 = off; :class:`~pppkit.data.cache.FrameCache`). With
+            ``num_workers > 0`` each worker gets ``cache_bytes // num_workers`` and keeps its cache
+            across epochs only with ``persistent_workers`` (otherwise the cache is refilled every
+            epoch and brings nothing); with ``num_workers=0`` it lives in the main process.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
         ...                      train_length=2, val_length=2, camera={"scale": 0.2})
         >>> dm.setup("fit")
         >>> batch = next(iter(dm.train_dataloader()))
-        >>> batch["quad"].shape, batch["sym_R"].shape
-        (torch.Size([2, 4, 3, 32, 32]), torch.Size([2, 1, 3, 3]))
+        >>> batch["quad"].shape, batch["mask"].shape
+        (torch.Size([2, 4, 3, 32, 32]), torch.Size([2, 1, 8, 8]))
     """
 
     def __init__(
@@ -70,7 +84,7 @@ class PolarDataModule(LightningDataModule):
         test_bbox: str = "gt",
         bbox_jitter: float = 0.0,
         num_points: int = 1000,
-        val_split: str = "test",
+        val_split: str = "val",
         train_length: int = 1000,
         val_length: int = 200,
         test_length: int = 200,
@@ -79,9 +93,22 @@ class PolarDataModule(LightningDataModule):
         val_batch_size: int | None = None,
         persistent_workers: bool = False,
         test_min_visib_fract: float = 0.1,
+        val_fraction: float = 0.1,
+        cache_bytes: int = 4 * 2**30,
         augment: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        if val_split not in ("val", "test"):
+            raise ValueError(f"val_split must be 'val' or 'test', got {val_split!r}")
+        if val_split == "test":
+            warnings.warn(
+                "PolarDataModule(val_split='test'): validation, and so the checkpoint choice, uses the TEST "
+                "split; test results chosen this way are biased upwards. Use val_split='val' for honest numbers.",
+                UserWarning,
+                stacklevel=2,
+            )
+        if not 0.0 <= val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
         self.root = root
         self.objects = (
             list(objects)
@@ -118,6 +145,9 @@ class PolarDataModule(LightningDataModule):
         self.persistent_workers = bool(persistent_workers)
         self.test_min_visib_fract = float(test_min_visib_fract)
         self.augment = PhotometricAugment.from_any(augment)
+        self.val_fraction = float(val_fraction)
+        # one cache for train and val (the test split is read once); per worker process with workers
+        self.cache = FrameCache(int(cache_bytes) // max(1, self.num_workers))
         self.datasets: dict[str, Any] = {}
 
     @staticmethod
@@ -145,13 +175,14 @@ class PolarDataModule(LightningDataModule):
         split = "train" if train else (self.val_split if stage == "val" else "test")
         return PolarPoseDataset(
             self.root,
-            split,
+            with_validation(load_split(self.root), self.val_fraction)[split],
             self.objects,
             train=train,
             bbox="gt" if train else self.test_bbox,
             seed=self.seed,
             min_visib_fract=0.0 if train else self.test_min_visib_fract,
             augment=self.augment if train else None,
+            cache_bytes=self.cache if stage != "test" else 0,
             **self.roi,
         )
 

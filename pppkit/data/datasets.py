@@ -46,6 +46,7 @@ from .layout import (
     read_image,
     resolve_objects,
 )
+from .cache import FrameCache
 from .materials import Material
 from .raycast import DEFAULT_CAMERA, Camera
 from .sampling import seed_from
@@ -58,6 +59,7 @@ __all__ = [
     "PolarPoseDataset",
     "SimulatedPolarDataset",
     "make_sample",
+    "roi_window",
 ]
 
 SAMPLE_KEYS = (
@@ -171,11 +173,17 @@ def make_sample(
     generator: torch.Generator | None = None,
     scene_id: int = 0,
     im_id: int = 0,
+    origin: tuple[int, int] = (0, 0),
+    image_size: tuple[int, int] | None = None,
 ) -> dict[str, Tensor]:
     """Build one ROI training/test sample (keys of ``docs/architecture.md``, without the batch dim).
 
+    The image arrays may be the full frame or a window of it (``origin``, ``image_size``): a window
+    holding every pixel the ROI reads (:func:`roi_window`) gives the sample of the full frame up to
+    float32 rounding of the sampling positions (``grid_sample`` normalises by the array's size).
+
     Args:
-        quad: ``(4, C, H, W)`` float32 linear quadruplet.
+        quad: ``(4, C, H, W)`` float32 linear quadruplet (``H, W``: the full frame or the window).
         mask_visib: ``(H, W)`` bool visible mask.
         normals: ``(3, H, W)`` camera-frame normals; nocs: ``(3, H, W)`` in [0, 1].
         R, t: GT pose ``(3, 3)``, ``(3,)`` metres; K: ``(3, 3)``.
@@ -187,6 +195,8 @@ def make_sample(
         bbox_jitter: test-time box jitter (fraction of the box size).
         generator: randomness for zoom-in / jitter.
         scene_id / im_id: identifiers.
+        origin: full-image pixel ``(x, y)`` of the arrays' top-left pixel (``(0, 0)``: the full frame).
+        image_size: full-image ``(height, width)`` (default: the arrays' size).
 
     Returns:
         dict of tensors: ``quad (4, C, S, S)``, ``eta ()``, ``K``, ``K_roi (3, 3)``, ``roi_center (2,)``,
@@ -196,7 +206,8 @@ def make_sample(
     """
     if quad.ndim != 4 or quad.shape[0] != 4:
         raise ValueError(f"quad must be (4, C, H, W), got {tuple(quad.shape)}")
-    _, C, H, W = quad.shape
+    _, C, h, w = quad.shape
+    H, W = (h, w) if image_size is None else (int(image_size[0]), int(image_size[1]))
     generator = generator if generator is not None else torch.Generator().manual_seed(0)
     box = bbox.to(torch.float32)
     if zoom_in:
@@ -210,12 +221,13 @@ def make_sample(
     size = size.clamp_min(2.0)
     K64 = K.to(torch.float64)[None]
     Kf = K.to(torch.float32)[None]
-    quad_roi = crop_roi(quad.reshape(1, 4 * C, H, W), center, size, in_size).reshape(
+    local = center - center.new_tensor(origin)  # exact: integer offsets
+    quad_roi = crop_roi(quad.reshape(1, 4 * C, h, w), local, size, in_size).reshape(
         4, C, in_size, in_size
     )
     valid = mask_visib.to(torch.float32)[None, None]
     targets = torch.cat([nocs, normals], dim=0)[None].to(torch.float32)
-    crop, ok = crop_roi_masked(targets, valid, center, size, out_size)
+    crop, ok = crop_roi_masked(targets, valid, local, size, out_size)
     nocs_roi = crop[0, :3]
     normals_roi = torch.nn.functional.normalize(crop[0, 3:], dim=0) * ok[0]
     R64, t64 = R.to(torch.float64)[None], t.to(torch.float64)[None]
@@ -248,6 +260,52 @@ def make_sample(
         "scene_id": torch.tensor(scene_id, dtype=torch.int64),
         "im_id": torch.tensor(im_id, dtype=torch.int64),
     }
+
+
+def roi_window(
+    bbox: np.ndarray | Sequence[float],
+    *,
+    padding: float = 1.5,
+    zoom_in: bool = False,
+    zoom_scale: tuple[float, float] = (0.75, 1.25),
+    zoom_shift: float = 0.25,
+    bbox_jitter: float = 0.0,
+) -> tuple[int, int, int, int]:
+    """Pixel window ``(x0, y0, x1, y1)`` (end exclusive, not clipped to the image) that every ROI
+    :func:`make_sample` can draw for ``bbox`` with these options reads from.
+
+    Bounds the ROI's centre and side over all draws (zoom-in: centre within ``zoom_shift · (w, h)``
+    of the box centre, side up to ``padding · max(w, h) · zoom_scale[1]``; test-time jitter alike),
+    then adds the bilinear taps and two pixels for float32 rounding. Cropping the frame to it
+    (:class:`PolarPoseDataset` does) changes no pixel any ROI reads.
+
+    Args:
+        bbox: ``(4,)`` xywh box in full-image pixels.
+        padding / zoom_in / zoom_scale / zoom_shift / bbox_jitter: the options of :func:`make_sample`.
+
+    Returns:
+        ``(x0, y0, x1, y1)`` integers.
+
+    Example:
+        >>> roi_window([100.0, 50.0, 20.0, 10.0], padding=1.5)  # ROI centre (110, 55), side 30
+        (93, 38, 128, 73)
+    """
+    x, y, w, h = (float(v) for v in np.asarray(bbox, dtype=np.float64).reshape(4))
+    if zoom_in:
+        dev = np.array([zoom_shift * w, zoom_shift * h])
+        side = padding * max(w, h) * float(zoom_scale[1])
+    elif bbox_jitter > 0:
+        wh = np.maximum([w, h], 1.0)  # the jitter's clamp
+        dev = 2.0 * bbox_jitter * wh + 1.0
+        side = padding * float(wh.max()) * (1.0 + bbox_jitter)
+    else:
+        dev = np.zeros(2)
+        side = padding * max(w, h)
+    reach = dev + 0.5 * max(side, 2.0)  # make_sample's clamp of the side
+    center = np.array([x + 0.5 * w, y + 0.5 * h])
+    low = np.floor(center - reach).astype(int) - 2
+    high = np.ceil(center + reach).astype(int) + 3
+    return int(low[0]), int(low[1]), int(high[0]), int(high[1])
 
 
 class _RoiDataset(Dataset):
@@ -320,9 +378,16 @@ class _RoiDataset(Dataset):
         return torch.Generator().manual_seed(seed_from(*state))
 
     def _sample(
-        self, *arrays: Any, index: int, scene_id: int, im_id: int, epoch: int | None
+        self,
+        *arrays: Any,
+        index: int,
+        scene_id: int,
+        im_id: int,
+        epoch: int | None,
+        origin: tuple[int, int] = (0, 0),
+        image_size: tuple[int, int] | None = None,
     ) -> dict[str, Tensor]:
-        """:func:`make_sample` of ``arrays`` (its positional inputs) with this dataset's ROI options."""
+        """:func:`make_sample` of ``arrays`` (its positional inputs; a window of the frame at ``origin``) with this dataset's ROI options."""
         generator = self._generator(index, epoch)
         sample = make_sample(
             *arrays,
@@ -336,10 +401,23 @@ class _RoiDataset(Dataset):
             generator=generator,
             scene_id=scene_id,
             im_id=im_id,
+            origin=origin,
+            image_size=image_size,
         )
         if self.augment is None:
             return sample
         return {**sample, "quad": self.augment(sample["quad"], generator)}
+
+    def _window(self, bbox: np.ndarray) -> tuple[int, int, int, int]:
+        """:func:`roi_window` of ``bbox`` with this dataset's ROI options."""
+        return roi_window(
+            bbox,
+            padding=self.padding,
+            zoom_in=self.train,
+            zoom_scale=self.zoom_scale,
+            zoom_shift=self.zoom_shift,
+            bbox_jitter=0.0 if self.train else self.bbox_jitter,
+        )
 
 
 def _as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> Tensor:
@@ -351,7 +429,9 @@ class PolarPoseDataset(_RoiDataset):
 
     Args:
         root: dataset folder (one sub-folder per object, see :mod:`pppkit.data.layout`).
-        split: ``"train"``, ``"test"`` (ids from ``root/split.json``) or ``"all"``.
+        split: ``"train"``, ``"val"``, ``"test"`` (ids from ``root/split.json``; ``"val"`` only where it
+            has one, see :func:`~pppkit.data.layout.with_validation`), ``"all"``, or a mapping object
+            name -> image ids.
         objects: object folder names to use (default: every object of the split / all folders with ``scene_gt.json``).
         in_size / out_size / padding: ROI geometry (paper 256 -> 64, padding 1.5).
         train: dynamic zoom-in (default: ``split == "train"``).
@@ -369,6 +449,16 @@ class PolarPoseDataset(_RoiDataset):
         sym_max_step: continuous symmetry discretisation.
         min_visib_fract: instances less visible than this, or with an empty box, are skipped (with a
             warning; listed in ``.skipped``).
+        cache_bytes: byte budget of the in-memory cache of decoded frames (0 = off), or a
+            :class:`~pppkit.data.cache.FrameCache` to share with other datasets.
+
+    Frame cache: each sample reads only the window of its frame that any ROI of it can reach
+    (:func:`roi_window`), as stored in the PNGs (uint8 / uint16); with ``cache_bytes`` these
+    windows are kept in memory (``.cache``), so each PNG is decoded once and later epochs read
+    nothing from disk. Cached and uncached samples are bit-identical (the same window, decoded the
+    same way); frames beyond the budget are read from disk every time (no eviction). With
+    DataLoader workers each worker holds its own cache (and budget), kept across epochs only with
+    ``persistent_workers=True``.
 
     ``pred_bbox.json`` maps image ids to a box ``[x, y, w, h]`` or ``{"bbox": [...], "score": s}`` (or a list
     of them: the highest score is used).
@@ -377,7 +467,7 @@ class PolarPoseDataset(_RoiDataset):
     def __init__(
         self,
         root: str | Path,
-        split: str = "train",
+        split: str | Mapping[str, Sequence[int]] = "train",
         objects: Sequence[str] | None = None,
         *,
         in_size: int = 256,
@@ -397,6 +487,7 @@ class PolarPoseDataset(_RoiDataset):
         etas: Mapping[str, float] | None = None,
         sym_max_step: float = 0.01,
         min_visib_fract: float = 0.0,
+        cache_bytes: int | FrameCache = 0,
     ) -> None:
         super().__init__(
             in_size,
@@ -412,12 +503,11 @@ class PolarPoseDataset(_RoiDataset):
         self.root = Path(root)
         if not self.root.is_dir():
             raise FileNotFoundError(f"{self.root}: dataset folder not found")
-        if split not in ("train", "test", "all"):
-            raise ValueError(f"split must be 'train', 'test' or 'all', got {split!r}")
         if bbox not in ("gt", "pred"):
             raise ValueError(f"bbox must be 'gt' or 'pred', got {bbox!r}")
         self.split, self.bbox = split, bbox
-        split_ids = load_split(self.root)[split] if split != "all" else None
+        split_ids = self._split_ids(split)
+        self.cache = cache_bytes if isinstance(cache_bytes, FrameCache) else FrameCache(cache_bytes)
         if objects is None:
             objects = (
                 sorted(split_ids)
@@ -459,7 +549,7 @@ class PolarPoseDataset(_RoiDataset):
             ids = sorted(gt) if split_ids is None else split_ids.get(name)
             if ids is None:
                 raise ValueError(
-                    f"{self.root / 'split.json'}: no {split!r} ids for object {name!r}"
+                    f"{self.root / 'split.json'}: no {split if isinstance(split, str) else 'given'!r} ids for object {name!r}"
                 )
             for im_id in ids:
                 if im_id not in gt:
@@ -525,6 +615,24 @@ class PolarPoseDataset(_RoiDataset):
                 stacklevel=2,
             )
         _pad_all(list(self.metas.values()))
+
+    def _split_ids(self, split: str | Mapping[str, Sequence[int]]) -> dict[str, list[int]] | None:
+        """Image ids per object name of ``split`` (``None``: every frame)."""
+        if isinstance(split, Mapping):
+            return {str(name): [int(i) for i in ids] for name, ids in split.items()}
+        if split not in ("train", "val", "test", "all"):
+            raise ValueError(
+                f"split must be 'train', 'val', 'test', 'all' or a mapping object name -> image ids, got {split!r}"
+            )
+        if split == "all":
+            return None
+        data = load_split(self.root)
+        if split not in data:
+            raise ValueError(
+                f"{self.root / 'split.json'}: no 'val' split (real data, or written before validation splits): "
+                "pass split=with_validation(load_split(root), val_fraction)['val'], or use PolarDataModule"
+            )
+        return data[split]
 
     @staticmethod
     def _load_preds(folder: Path) -> dict[int, np.ndarray]:
@@ -613,8 +721,8 @@ class PolarPoseDataset(_RoiDataset):
     def __len__(self) -> int:
         return len(self.frames)
 
-    def load_frame(self, index: int) -> dict[str, Any]:
-        """Full-image arrays of frame ``index``: quad (4, 3, H, W) float32 in [0, 1], mask_visib, normals, nocs."""
+    def _read_raw(self, index: int) -> dict[str, np.ndarray]:
+        """Frame ``index`` as stored: quad ``(4, H, W, C)`` and mask ``(H, W)`` (uint8 / uint16), encoded normals / nocs ``(H, W, 3)``."""
         fr = self.frames[index]
         folder, im_id = fr["folder"], fr["im_id"]
         imgs = [
@@ -625,13 +733,7 @@ class PolarPoseDataset(_RoiDataset):
             raise ValueError(
                 f"{folder / 'pol'}: images of frame {im_id} differ in size: {sorted(shapes)}"
             )
-        scale = 65535.0 if imgs[0].dtype == np.uint16 else 255.0
-        quad = (
-            np.stack([im if im.ndim == 3 else im[..., None] for im in imgs]).astype(
-                np.float32
-            )
-            / scale
-        )
+        quad = np.stack([im if im.ndim == 3 else im[..., None] for im in imgs])
         # one object per image in the PPP-Net layout ({im_id}.png); BOP names per-object files {im_id}_{k}.png
         name = f"{im_id:06d}_{fr['index']:06d}.png"
         if not (folder / "mask_visib" / name).is_file():
@@ -644,23 +746,59 @@ class PolarPoseDataset(_RoiDataset):
             raise ValueError(
                 f"{mask_path}: size {mask.shape} differs from the polarised images {quad.shape[1:3]}"
             )
-        normals = decode_normals(read_image(folder / "gt_normals_visib" / name))
-        nocs = decode_nocs(read_image(folder / "gt_nocs_visib" / name))
-        for what, arr in (("gt_normals_visib", normals), ("gt_nocs_visib", nocs)):
-            if arr.shape[1:] != mask.shape:
+        raw = {"quad": quad, "mask": mask}
+        for key, what in (("normals", "gt_normals_visib"), ("nocs", "gt_nocs_visib")):
+            raw[key] = read_image(folder / what / name)
+            if raw[key].shape[:2] != mask.shape:
                 raise ValueError(
-                    f"{folder / what / name}: size {arr.shape[1:]} differs from the mask {mask.shape}"
+                    f"{folder / what / name}: size {raw[key].shape[:2]} differs from the mask {mask.shape}"
                 )
+        return raw
+
+    @staticmethod
+    def _decode(raw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Arrays of :meth:`_read_raw` (or a window of them) -> quad ``(4, C, h, w)`` float32 in [0, 1], mask_visib, normals, nocs."""
+        scale = 65535.0 if raw["quad"].dtype == np.uint16 else 255.0
+        quad = raw["quad"].astype(np.float32) / scale
         return {
             "quad": quad.transpose(0, 3, 1, 2),
-            "mask_visib": mask > 0,
-            "normals": normals,
-            "nocs": nocs,
+            "mask_visib": raw["mask"] > 0,
+            "normals": decode_normals(raw["normals"]),
+            "nocs": decode_nocs(raw["nocs"]),
         }
+
+    def load_frame(self, index: int) -> dict[str, Any]:
+        """Full-image arrays of frame ``index``: quad (4, 3, H, W) float32 in [0, 1], mask_visib, normals, nocs."""
+        return self._decode(self._read_raw(index))
+
+    def _load_window(self, index: int) -> dict[str, np.ndarray]:
+        """Stored pixels of frame ``index`` inside its :func:`roi_window` (clipped to the image), from the cache or the disk.
+
+        Besides the arrays of :meth:`_read_raw`: ``origin`` (x, y) of the window and the full ``image_size`` (H, W).
+        """
+        fr = self.frames[index]
+        window = self._window(fr["bbox"])
+        key = (str(fr["folder"]), fr["im_id"], fr["index"], window)
+        cached = self.cache.get(key)
+        if cached is not None:
+            return cached
+        raw = self._read_raw(index)
+        H, W = raw["mask"].shape
+        x0, y0 = min(max(window[0], 0), W - 1), min(max(window[1], 0), H - 1)
+        x1, y1 = max(min(window[2], W), x0 + 1), max(min(window[3], H), y0 + 1)
+        out = {
+            "quad": np.ascontiguousarray(raw["quad"][:, y0:y1, x0:x1]),
+            **{k: np.ascontiguousarray(raw[k][y0:y1, x0:x1]) for k in ("mask", "normals", "nocs")},
+            "origin": np.array([x0, y0]),
+            "image_size": np.array([H, W]),
+        }
+        self.cache.put(key, out)
+        return out
 
     def _item(self, index: int, epoch: int | None) -> dict[str, Tensor]:
         fr = self.frames[index]
-        data = self.load_frame(index)
+        window = self._load_window(index)
+        data = self._decode(window)
         return self._sample(
             _as_tensor(data["quad"]),
             torch.from_numpy(data["mask_visib"]),
@@ -675,8 +813,9 @@ class PolarPoseDataset(_RoiDataset):
             scene_id=fr["scene_id"],
             im_id=fr["im_id"],
             epoch=epoch,
+            origin=(int(window["origin"][0]), int(window["origin"][1])),
+            image_size=(int(window["image_size"][0]), int(window["image_size"][1])),
         )
-
 
 def _frame_offset(info: Mapping[str, Any], obj: ObjectModel) -> np.ndarray:
     """Translation from the re-centred mesh frame back to the frame of ``models_info`` (0 for pppkit data)."""

@@ -4,7 +4,7 @@
 root/
   models/models_info.json            BOP form (mm), + "name", "eta", "material" per object
   models/obj_{obj_id:06d}.ply        meshes in mm (BOP convention)
-  split.json                         {"train": {name: [im_id, ...]}, "test": {...}, ...}
+  split.json                         {"train": {name: [im_id, ...]}, "val": {...}, "test": {...}, ...}
   <name>/                            one folder per object (scene_id = obj_id)
     pol/{im_id:06d}_{0,45,90,135}.png    RGB, 8 or 16 bit, linear radiance
     mask/{im_id:06d}.png                 full mask (8 bit, 0/255)
@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
 from pathlib import Path
@@ -43,6 +44,7 @@ from pppkit.io import (
 )
 
 from .raycast import DEFAULT_CAMERA, Camera
+from .sampling import seed_from
 from .simulator import Frame, SceneConfig, render_frame
 from .zoo import OBJECT_NAMES, ObjectModel, get_object, object_from_mesh
 
@@ -53,10 +55,13 @@ __all__ = [
     "decode_normals",
     "encode_nocs",
     "encode_normals",
+    "frame_uniform",
     "load_split",
     "make_split",
     "read_image",
     "resolve_objects",
+    "split_validation",
+    "with_validation",
     "write_dataset",
     "write_frame",
 ]
@@ -144,9 +149,11 @@ def encode_normals(normals: np.ndarray, mask: np.ndarray, *, bgr: bool = False) 
 def decode_normals(img: np.ndarray) -> np.ndarray:
     """Inverse of :func:`encode_normals` (8- or 16-bit) -> float32 ``(3, H, W)``, renormalised; 0 where the pixel is 0."""
     scale = 65535.0 if img.dtype == np.uint16 else 255.0
-    n = img.astype(np.float32).transpose(2, 0, 1) / scale * 2.0 - 1.0
-    norm = np.linalg.norm(n, axis=0, keepdims=True)
-    valid = (img.max(axis=2) > 0)[None]
+    # channel-first and channel by channel: the same values as a norm over the last axis, ~5x faster
+    chw = np.ascontiguousarray(img.transpose(2, 0, 1))
+    n = chw.astype(np.float32) / scale * 2.0 - 1.0
+    norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    valid = (chw[0] | chw[1] | chw[2]) > 0
     return np.where(valid, n / np.maximum(norm, 1e-12), 0.0).astype(np.float32)
 
 
@@ -267,31 +274,128 @@ def resolve_objects(
     return out
 
 
-def make_split(
-    num_frames: int, train_fraction: float, seed: int, obj_id: int
-) -> tuple[list[int], list[int]]:
-    """Seeded train/test split of ``range(num_frames)`` (at least one train frame when the fraction is > 0).
+def frame_uniform(seed: int, obj: str, im_id: int, stream: int = 0) -> float:
+    """A uniform number in ``[0, 1)`` that depends only on ``(seed, obj, im_id, stream)`` (a hash, not a draw).
+
+    The split rule of :func:`make_split`: a frame's split follows from its own number, so adding
+    frames to a dataset never moves the frames it already had. ``obj`` is the object's name
+    (CRC-32, stable across processes and platforms); ``stream`` separates independent rules
+    (0: train/test, 1: validation).
 
     Example:
-        >>> train, test = make_split(20, 0.1, seed=0, obj_id=1)
-        >>> len(train), len(test), sorted(train + test) == list(range(20))
-        (2, 18, True)
+        >>> u = frame_uniform(0, "cup", 7)
+        >>> 0.0 <= u < 1.0, u == frame_uniform(0, "cup", 7) != frame_uniform(0, "cup", 8)
+        (True, True)
     """
+    return seed_from(seed, zlib.crc32(str(obj).encode()), im_id, stream) / 2.0**63
+
+
+def _pick(ids: Sequence[int], fraction: float, seed: int, obj: str, stream: int, at_least_one: bool) -> list[int]:
+    """The ids whose :func:`frame_uniform` is below ``fraction``; the lowest one when none is and ``at_least_one``."""
+    u = {int(i): frame_uniform(seed, obj, int(i), stream) for i in ids}
+    picked = [i for i, v in u.items() if v < fraction]
+    if not picked and at_least_one and u:
+        picked = [min(u, key=u.__getitem__)]
+    return sorted(picked)
+
+
+def split_validation(
+    train_ids: Sequence[int], val_fraction: float, seed: int, obj: str
+) -> tuple[list[int], list[int]]:
+    """Split training frames into the frames to fit and the validation frames (the hash rule of :func:`make_split`).
+
+    A frame is a validation frame when ``frame_uniform(seed, obj, im_id, 1) < val_fraction``; with
+    more than one training frame at least one is chosen (the lowest number) and at least one stays
+    for fitting. Used for datasets whose ``split.json`` has no ``"val"`` (real data).
+
+    Args:
+        train_ids: the object's training frame ids.
+        val_fraction: expected fraction of them for validation, in ``[0, 1)``.
+        seed: split seed; obj: object name.
+
+    Returns:
+        ``(fit, val)``: sorted, disjoint, together ``train_ids``.
+
+    Example:
+        >>> fit, val = split_validation(range(10), 0.2, seed=0, obj="cup")
+        >>> sorted(fit + val) == list(range(10)), len(val) >= 1
+        (True, True)
+    """
+    if not 0.0 <= val_fraction < 1.0:
+        raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
+    ids = sorted({int(i) for i in train_ids})
+    val = _pick(ids, val_fraction, seed, obj, 1, at_least_one=val_fraction > 0 and len(ids) > 1)
+    if len(val) == len(ids) > 1:  # keep a frame to fit: the one least inclined to validation
+        val.remove(max(val, key=lambda i: frame_uniform(seed, obj, i, 1)))
+    chosen = set(val)
+    return [i for i in ids if i not in chosen], val
+
+
+def make_split(
+    num_frames: int, train_fraction: float, seed: int, obj: str, val_fraction: float = 0.0
+) -> dict[str, list[int]]:
+    """Train / validation / test ids of ``range(num_frames)``; each frame's split depends only on ``(seed, obj, im_id)``.
+
+    A frame is a training frame when ``frame_uniform(seed, obj, im_id) < train_fraction`` (at
+    least one when the fraction is > 0: the lowest number), else a test frame; the validation
+    frames are then taken out of the training frames by :func:`split_validation`. Growing
+    ``num_frames`` only adds frames: every earlier frame keeps its split (once the rule picks a
+    frame by itself; the at-least-one fallback of a tiny dataset can move).
+
+    Args:
+        num_frames: frames of the object (ids ``0 .. num_frames - 1``).
+        train_fraction: expected fraction of training frames (validation included), in ``[0, 1]``.
+        seed: split seed.
+        obj: object name.
+        val_fraction: expected fraction of the training frames held out for validation, in ``[0, 1)``.
+
+    Returns:
+        ``{"train": fit ids, "val": validation ids, "test": test ids}``: sorted, disjoint, together
+        ``range(num_frames)``.
+
+    Example:
+        >>> s = make_split(20, 0.5, seed=0, obj="cup", val_fraction=0.2)
+        >>> sorted(s["train"] + s["val"] + s["test"]) == list(range(20)), len(s["val"]) >= 1
+        (True, True)
+        >>> set(make_split(30, 0.5, 0, "cup", 0.2)["test"]) >= set(s["test"])  # growing only adds
+        True
+    """
+    if num_frames < 0:
+        raise ValueError(f"num_frames must be >= 0, got {num_frames}")
     if not 0.0 <= train_fraction <= 1.0:
-        raise ValueError(
-            f"split (train fraction) must be in [0, 1], got {train_fraction}"
-        )
-    perm = np.random.default_rng([seed, obj_id, 7]).permutation(num_frames)
-    n_train = round(train_fraction * num_frames)
-    if train_fraction > 0 and num_frames > 0:
-        n_train = max(1, n_train)
-    return sorted(int(i) for i in perm[:n_train]), sorted(
-        int(i) for i in perm[n_train:]
-    )
+        raise ValueError(f"split (train fraction) must be in [0, 1], got {train_fraction}")
+    ids = range(int(num_frames))
+    train = _pick(ids, train_fraction, seed, obj, 0, at_least_one=train_fraction > 0)
+    fit, val = split_validation(train, val_fraction, seed, obj)
+    chosen = set(train)
+    return {"train": fit, "val": val, "test": [i for i in ids if i not in chosen]}
 
 
-def load_split(root: str | Path) -> dict[str, dict[str, list[int]]]:
-    """Read ``root/split.json`` -> ``{"train": {name: ids}, "test": {name: ids}}``."""
+def with_validation(split: Mapping[str, Any], val_fraction: float) -> dict[str, Any]:
+    """``split`` (of :func:`load_split`) with a ``"val"`` split: as it is when it has one, else taken from ``"train"``.
+
+    For each object without ``"val"`` ids (real data, or a split written before validation
+    splits), its validation frames are drawn from its training frames by :func:`split_validation`
+    with the split's ``"seed"`` (0 when absent) and removed from ``"train"``; the test split is
+    never touched. The input is not modified.
+
+    Example:
+        >>> s = with_validation({"train": {"cup": list(range(10))}, "test": {"cup": [10, 11]}}, 0.2)
+        >>> sorted(s["train"]["cup"] + s["val"]["cup"]) == list(range(10)), s["test"]["cup"]
+        (True, [10, 11])
+    """
+    seed = int(split.get("seed", 0))
+    train, val = dict(split["train"]), dict(split.get("val", {}))
+    for name in set(train) - set(val):
+        train[name], val[name] = split_validation(train[name], val_fraction, seed, name)
+    return {**split, "train": train, "val": val}
+
+
+def load_split(root: str | Path) -> dict[str, Any]:
+    """Read ``root/split.json`` -> ``{"train": {name: ids}, "test": {name: ids}}`` (+ ``"val"`` and the split's ``"seed"``, ... when written).
+
+    ``"val"`` is optional (real data has none; :func:`with_validation` derives it from ``"train"``).
+    """
     path = Path(root) / "split.json"
     if not path.is_file():
         raise FileNotFoundError(
@@ -301,8 +405,8 @@ def load_split(root: str | Path) -> dict[str, dict[str, list[int]]]:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: invalid JSON ({err})") from err
-    for key in ("train", "test"):
-        if key not in data or not isinstance(data[key], dict):
+    for key in ("train", "test", "val"):
+        if (key != "val" or key in data) and not isinstance(data.get(key), dict):
             raise ValueError(
                 f"{path}: missing key {key!r} (a mapping object name -> image ids)"
             )
@@ -426,6 +530,7 @@ def write_dataset(
     workers: int = 0,
     split: float = 0.1,
     *,
+    val_fraction: float = 0.1,
     camera: Camera | Mapping[str, Any] | None = None,
     config: SceneConfig | Mapping[str, Any] | None = None,
     write_depth: bool = True,
@@ -435,8 +540,11 @@ def write_dataset(
 
     Frame ``im_id`` of object ``obj`` uses the seed ``(seed, obj.obj_id, im_id)``, so the content
     does not depend on ``workers`` nor on interruptions: a re-run skips completed frames and
-    re-renders incomplete ones identically. The split file holds ``split`` of each object's frames
-    for training and the rest for testing (paper: 10 % / 90 %).
+    re-renders incomplete ones identically. The split file (:func:`make_split`) holds about
+    ``split`` of each object's frames for training (paper: 10 %), ``val_fraction`` of those
+    moved to ``"val"`` for model selection, and the rest for testing; a frame's split depends only
+    on ``(seed, object name, im_id)``, so rendering more frames later only adds frames. Objects
+    rendered into ``root`` by earlier calls keep their splits.
 
     Args:
         root: output folder.
@@ -444,7 +552,8 @@ def write_dataset(
         num_frames: frames per object.
         seed: global seed.
         workers: worker processes (0 = in this process).
-        split: training fraction per object.
+        split: training fraction per object (validation frames included).
+        val_fraction: fraction of the training frames held out for validation, in ``[0, 1)``.
         camera: :class:`Camera` or a mapping of its fields (default: the paper's camera).
         config: :class:`SceneConfig` or a mapping of its fields (bits, noise, clutter, ...).
         write_depth: also write ``depth/`` (BOP 16-bit depth).
@@ -464,6 +573,7 @@ def write_dataset(
         raise ValueError(f"num_frames must be >= 0, got {num_frames}")
     if workers < 0:
         raise ValueError(f"workers must be >= 0, got {workers}")
+    make_split(0, split, seed, "", val_fraction)  # check the fractions before rendering
     if isinstance(camera, Mapping):
         camera = Camera(**camera)
     camera = camera or DEFAULT_CAMERA
@@ -506,16 +616,16 @@ def write_dataset(
             for _ in pool.imap_unordered(_render_task, todo, chunksize=1):
                 bar.update()
     bar.close()
-    split_data: dict[str, Any] = {"train": {}, "test": {}}
+    split_data: dict[str, Any] = {"train": {}, "val": {}, "test": {}}
     if (
         root / "split.json"
     ).is_file():  # keep the splits of objects rendered by earlier calls
-        split_data = load_split(root)
-    split_data.update(train_fraction=split, seed=seed)
+        split_data = {"val": {}, **load_split(root)}
+    split_data.update(train_fraction=split, val_fraction=val_fraction, seed=seed)
     for obj in objs:
         _finalise_folder(root / obj.name, num_frames)
-        train, test = make_split(num_frames, split, seed, obj.obj_id)
-        split_data["train"][obj.name], split_data["test"][obj.name] = train, test
+        for key, ids in make_split(num_frames, split, seed, obj.name, val_fraction).items():
+            split_data[key][obj.name] = ids
     _write_json_atomic(root / "split.json", split_data)
     return {
         "root": str(root),

@@ -8,6 +8,7 @@ from pppkit.data import (
     PolarDataModule,
     PolarPoseDataset,
     SimulatedPolarDataset,
+    load_split,
 )
 from pppkit.geometry import allocentric_to_egocentric, site_decode
 
@@ -102,18 +103,18 @@ def test_datamodule_on_disk_shapes_and_targets(small_dataset):
     )
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
-    _check_batch(
-        batch, 3, 32, 8, 315
-    )  # can: 315 continuous steps; cup padded to the same M
+    _check_batch(batch, 3, 32, 8, 1)  # only the bottle is symmetric: no padding
     _check_targets_decode(batch, 8)
+    split = load_split(small_dataset)
     val = next(iter(dm.val_dataloader()))
-    _check_batch(val, 3, 32, 8, 315)
+    n_val = sum(len(ids) for ids in split["val"].values())
+    _check_batch(val, min(3, n_val), 32, 8, 1)
     dm.setup("test")
-    assert len(dm.test_dataloader().dataset) == 6
+    assert len(dm.test_dataloader().dataset) == sum(len(ids) for ids in split["test"].values())
     info = dm.object_info()
     assert [i["name"] for i in info] == ["cup", "can"] and [
         i["symmetric"] for i in info
-    ] == [False, True]
+    ] == [False, False]
     assert info[1]["eta"] == 1.35 and len(info[0]["extents"]) == 3
 
 
@@ -198,7 +199,7 @@ def test_zoom_in_varies_in_training_only(small_dataset):
 
 def test_bad_arguments(small_dataset, tmp_path):
     with pytest.raises(ValueError, match="split"):
-        PolarPoseDataset(small_dataset, "val")
+        PolarPoseDataset(small_dataset, "validation")
     with pytest.raises(FileNotFoundError, match="nowhere"):
         PolarPoseDataset(tmp_path / "nowhere")
     with pytest.raises(ValueError, match="bbox"):

@@ -14,6 +14,7 @@ from pppkit.data import (
     encode_normals,
     get_object,
     load_split,
+    make_split,
     read_image,
     render_frame,
     write_dataset,
@@ -91,15 +92,14 @@ def test_layout_round_trip(small_dataset):
             assert info[im_id][0]["visib_fract"] == pytest.approx(frame.visib_fract)
     infos = load_models_info(root / "models" / "models_info.json")
     assert set(infos) == {1, 3}
-    assert infos[3]["symmetries_continuous"][0]["axis"] == [0.0, 0.0, 1.0]
+    assert not infos[3].get("symmetries_continuous")  # the can's label breaks its symmetry
     assert np.allclose(infos[1]["extents"], get_object("cup").extents, atol=1e-6)
     assert infos[3]["eta"] == 1.35
     split = load_split(root)
-    assert (
-        split["train"]["cup"] == sorted(split["train"]["cup"])
-        and len(split["train"]["cup"]) == 2
-    )
-    assert sorted(split["train"]["cup"] + split["test"]["cup"]) == list(range(5))
+    for name in ("cup", "can"):
+        expected = make_split(5, 0.4, 3, name, 0.1)
+        assert {k: split[k][name] for k in ("train", "val", "test")} == expected
+        assert sorted(split["train"][name] + split["val"][name] + split["test"][name]) == list(range(5))
 
 
 def test_dataset_reads_what_was_written(small_dataset):
@@ -111,10 +111,12 @@ def test_dataset_reads_what_was_written(small_dataset):
     frame = render_frame(obj, seed=(3, obj.obj_id, fr["im_id"]), camera=CAM)
     assert np.array_equal(data["quad"], frame.quad)  # 8-bit values read back exactly
     assert np.array_equal(data["mask_visib"], frame.mask_visib)
-    assert len(PolarPoseDataset(small_dataset, "train", in_size=32, out_size=8)) == 4
-    assert (
-        len(PolarPoseDataset(small_dataset, "test", ["cup"], in_size=32, out_size=8))
-        == 3
+    split = load_split(small_dataset)
+    for key in ("train", "val", "test"):
+        n = sum(len(ids) for ids in split[key].values())
+        assert len(PolarPoseDataset(small_dataset, key, in_size=32, out_size=8)) == n
+    assert len(PolarPoseDataset(small_dataset, "test", ["cup"], in_size=32, out_size=8)) == len(
+        split["test"]["cup"]
     )
 
 
@@ -313,10 +315,10 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
 
     root = _copy(small_dataset, tmp_path / "ds")
     split = load_split(root)
-    test_id, train_id = split["test"]["cup"][0], split["train"]["cup"][0]
+    test_id, train_id, val_id = (split[k]["cup"][0] for k in ("test", "train", "val"))
     path = root / "cup" / "scene_gt_info.json"
     data = json.loads(path.read_text())
-    for im_id in (test_id, train_id):
+    for im_id in (test_id, train_id, val_id):
         data[str(im_id)][0]["visib_fract"] = 0.05  # below BOP's visib_gt_min
     path.write_text(json.dumps(data))
     dm = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0)
@@ -324,9 +326,10 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
         dm.setup("test")
     test_ids = [f["im_id"] for f in dm.datasets["test"].frames]
     assert test_id not in test_ids and len(test_ids) == len(split["test"]["cup"]) - 1
-    with pytest.warns(UserWarning, match="visib_fract < 0.1"):  # validation uses the test split
+    with pytest.warns(UserWarning, match="visib_fract < 0.1"):  # validation leaves it out too
         dm.setup("fit")  # training keeps every instance
     assert train_id in [f["im_id"] for f in dm.datasets["train"].frames]
+    assert val_id not in [f["im_id"] for f in dm.datasets["val"].frames]
     everything = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
     everything.setup("test")
     assert len(everything.datasets["test"]) == len(split["test"]["cup"])

@@ -18,8 +18,10 @@ zoom_shift: 0.25
 test_bbox: gt                  # pred: use root/<object>/pred_bbox.json detections at test time
 bbox_jitter: 0.0
 num_points: 1000
-val_split: test
-persistent_workers: false
+val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns
+val_fraction: 0.1              # share of the training frames for validation (derived when split.json has no "val")
+persistent_workers: true       # with num_workers > 0 the workers (and their frame caches) live across epochs
+cache_bytes: 4294967296        # in-memory cache of decoded frames, bytes (4 GiB; 0 = off); per worker: / num_workers
 test_min_visib_fract: 0.1      # BOP visib_gt_min: less visible val/test instances are not evaluated
 augment: null                  # photometric augmentation of training samples, e.g. {gain: [0.7, 1.4],
                                # white_balance: 0.1, shot_noise: 1.0e-4, read_noise: 2.5e-4, bits: 8, prob: 1.0}

@@ -10,6 +10,7 @@ render:                        # pppkit.data.write_dataset arguments
   seed: 0
   workers: 2
   split: 0.1                   # training fraction (paper: ~10 % train, 90 % test)
+  val_fraction: ${data.val_fraction}  # of the training frames, written to split.json as "val"
   config: null                 # SceneConfig fields (distance, num_clutter, bits, noise, mosaic, ...)
   write_depth: true
 # PolarDataModule arguments
@@ -23,8 +24,10 @@ zoom_shift: 0.25
 test_bbox: gt                  # gt | pred (pred_bbox.json)
 bbox_jitter: 0.0
 num_points: 1000
-val_split: test                # the paper has no validation split
-persistent_workers: false
+val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns
+val_fraction: 0.1              # share of the training frames for validation (derived when split.json has no "val")
+persistent_workers: true       # with num_workers > 0 the workers (and their frame caches) live across epochs
+cache_bytes: 4294967296        # in-memory cache of decoded frames, bytes (4 GiB; 0 = off); per worker: / num_workers
 test_min_visib_fract: 0.1      # BOP visib_gt_min: less visible val/test instances are not evaluated
 augment: null                  # photometric augmentation of training samples, e.g. {gain: [0.7, 1.4],
                                # white_balance: 0.1, shot_noise: 1.0e-4, read_noise: 2.5e-4, bits: 8, prob: 1.0}
