@@ -1,187 +1,235 @@
-"""PPP-Net training and inference speed on this machine's CPU; prints one JSON line.
+"""PPP-Net training throughput and accuracy parity on this CPU, fp32 eager against the default path; prints one JSON line.
 
-Measures, for the paper configuration (ResNet-34, ROI 256 → 64, decoder width 256) and the reduced
-CPU configuration (ResNet-18, 128 → 32, width 128) of the full model:
+Two paths, measured in the same process with their steps interleaved (the machine is shared: a
+figure from another run or another process is not comparable):
 
-- training samples/s: forward + PoseLoss + GeometryLoss + backward + Adam step, batch 8 and 32;
-- inference ROI/s in float32 (``torch.inference_mode``), batch 8 and 32;
-- inference ROI/s of :meth:`PPPNet.infer` (bfloat16 autocast + channels-last) and its accuracy
-  effect: max |Δ| of every output against the float32 forward on the same inputs;
-- the share of each stage (priors, fusion + encoders, decoder + heads, Patch-PnP) of float32
-  inference time at batch 8.
+- ``fp32_eager``: the training step as it was: float32, NCHW weights, Adam (foreach), the
+  dataset decoding every PNG each time (``cache_bytes=0``);
+- ``default``: what the configs now train with: ``trainer/cpu.yaml``'s ``precision``
+  (``bf16-mixed`` = bfloat16 autocast around forward and loss, as Lightning does),
+  ``model/pppnet.yaml``'s ``channels_last``, the demo's optimizer (``optim/adamw.yaml``) and the
+  data module's frame cache (``cache_bytes``, its default budget; PNGs decoded once).
 
-Timings are medians over ``--iters`` timed iterations after one warm-up (``--iters-b32`` for
-batch 32, default 1: a paper-size batch-32 step takes minutes here); the machine is shared, so
-they are noisy — the JSON says how many iterations each figure has. Batch-32 *training* of the
-paper configuration peaks at about 10 GB resident (measured), a lot to take on a shared machine:
-it runs only with ``--paper-b32-train``; otherwise the JSON records it as skipped.
+A step is forward + ``PPPLitModule.compute_loss`` (PoseLoss + GeometryLoss) + backward +
+optimizer step, batch ``--batch``. Per size (``demo``: ResNet-18, ROI 64 -> 16, width 64;
+``cpu``: ResNet-18, ROI 128 -> 32, width 128) it reports samples/s with data loading included
+(batches from a small dataset rendered into a temporary folder in the on-disk layout, read by
+``PolarDataModule`` in the main process as the demo does, after one warm-up epoch) and excluded
+(one cached batch), and the speed-up. At the demo size it also times bfloat16 autocast on the
+cached batch in NCHW and channels-last (``bf16_*``), and whether this CPU has bfloat16
+instructions (``native_bf16``): without them bfloat16 is emulated and slower.
 
-Usage: ``python benchmarks/train.py [--iters 2] [--iters-b32 1] [--configs paper reduced] [--paper-b32-train]``
+Accuracy parity (``--parity-steps``, 0 skips it): the demo size trained from the same seed on
+the same batches (one loader, each batch fed to both paths) with AdamW lr 2e-3 in both; the
+final loss is the mean of the last 20 steps; the median rotation error (allocentric, symmetry
+aware, degrees) is over ``--eval-rois`` held-out test ROIs.
+
+Usage: ``python benchmarks/train.py [--steps 4] [--parity-steps 300] [--sizes demo cpu] [--threads 2]``
+(the parity run dominates: about 2 x 300 demo steps).
 """
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
-import platform
-import resource
+import os
 import statistics
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Any
 
 import torch
-from tqdm import tqdm
+from hydra.utils import get_class
+from omegaconf import OmegaConf
 
-from pppkit.geometry import coordinate_map
-from pppkit.losses import GeometryLoss, PoseLoss
-from pppkit.models import PPPNet
+import pppkit
+from pppkit.data import DEFAULT_CAMERA, PolarDataModule, write_dataset
+from pppkit.lit.module import PPPLitModule
+from pppkit.metrics import rotation_error
+from pppkit.models import cpu_has_native_bf16
 
-CONFIGS = {
-    "paper": {"encoder_depth": 34, "in_size": 256, "out_size": 64, "decoder_width": 256},
-    "reduced": {"encoder_depth": 18, "in_size": 128, "out_size": 32, "decoder_width": 128},
+CONF = Path(pppkit.__file__).parent / "conf"
+PATCH = {"hidden": 64, "fc_dims": [256, 128], "num_groups": 16}
+SIZES: dict[str, dict[str, Any]] = {
+    "demo": {"encoder_depth": 18, "in_size": 64, "out_size": 16, "decoder_width": 64, "patch_pnp": PATCH},
+    "cpu": {**OmegaConf.to_container(OmegaConf.load(CONF / "model/size/cpu.yaml"))},
 }
+Batch = dict[str, Any]
 
 
-def make_batch(B: int, S: int, s: int, seed: int = 0) -> dict[str, torch.Tensor]:
-    """A synthetic batch with the keys and shapes of docs/architecture.md (content does not affect timing)."""
-    g = torch.Generator().manual_seed(seed)
-    K_roi = torch.tensor([[1.4 * S, 0.0, (S - 1) / 2], [0.0, 1.4 * S, (S - 1) / 2], [0.0, 0.0, 1.0]]).expand(B, 3, 3).clone()
-    roi_center, roi_size = torch.full((B, 2), (S - 1) / 2), torch.full((B,), float(S))
-    R = torch.linalg.qr(torch.randn(B, 3, 3, generator=g))[0]
-    mask = (torch.rand(B, 1, s, s, generator=g) > 0.5).float()
-    normals = torch.nn.functional.normalize(torch.randn(B, 3, s, s, generator=g), dim=1)
+def default_path() -> dict[str, Any]:
+    """The default training settings, read from the configs training composes."""
+    optim = OmegaConf.to_container(OmegaConf.load(CONF / "optim/adamw.yaml"))
     return {
-        "quad": torch.rand(B, 4, 3, S, S, generator=g), "eta": torch.full((B,), 1.5), "K_roi": K_roi,
-        "coords2d": coordinate_map(roi_center, roi_size, s, (S, S)), "extents": torch.full((B, 3), 0.1),
-        "mask": mask, "nocs": torch.rand(B, 3, s, s, generator=g) * mask, "normals": normals * mask,
-        "R_allo": R * torch.linalg.det(R).sign()[:, None, None], "site": torch.tensor([0.0, 0.0, 1.0]).expand(B, 3),
-        "points": (torch.rand(B, 500, 3, generator=g) - 0.5) * 0.1,
+        "precision": str(OmegaConf.load(CONF / "trainer/cpu.yaml").precision),
+        "channels_last": bool(OmegaConf.load(CONF / "model/pppnet.yaml").get("channels_last", False)),
+        "optim": optim,
+        "cache_bytes": inspect.signature(PolarDataModule).parameters["cache_bytes"].default,
     }
 
 
-def median_time(fn: Callable[[], object], iters: int, desc: str) -> float:
-    fn()  # warm-up (allocator, oneDNN primitive caches)
-    times = []
-    for _ in tqdm(range(iters), desc=desc, leave=False):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def fp32_path() -> dict[str, Any]:
+    return {"precision": "32-true", "channels_last": False, "optim": {"_target_": "torch.optim.Adam", "lr": 1e-4}, "cache_bytes": 0}
 
 
-def forward_args(b: dict[str, torch.Tensor]) -> tuple:
-    return b["quad"], b["eta"], b["coords2d"], b["extents"], b["K_roi"]
+PARITY_OPTIM = {"_target_": "torch.optim.AdamW", "lr": 2e-3, "weight_decay": 1e-2}
 
 
-def rss_gb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+def make_optimizer(params: Any, spec: Mapping[str, Any]) -> torch.optim.Optimizer:
+    """The optimizer a ``conf/optim`` entry instantiates."""
+    kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in spec.items() if k != "_target_"}
+    return get_class(spec["_target_"])(params, **kwargs)
 
 
-def bench_training(cfg: dict, B: int, iters: int) -> dict:
-    torch.manual_seed(0)
-    net = PPPNet(**cfg).train()
-    opt = torch.optim.Adam(net.parameters(), lr=1e-4, fused=True)  # fused: the CPU-friendly Adam
-    pose_loss, geo_loss = PoseLoss(), GeometryLoss()
-    b = make_batch(B, cfg["in_size"], cfg["out_size"])
+class Trainer:
+    """One model + optimizer trained with one path's settings (a Lightning training step without Lightning)."""
 
-    def step() -> None:
-        out = net(*forward_args(b))
-        lp, _ = pose_loss(out.R_allo, b["R_allo"], out.site, b["site"], b["points"], b["extents"])
-        lg, _ = geo_loss(out.mask_logits, out.nocs, out.normals, b["mask"], b["nocs"], b["normals"])
-        opt.zero_grad(set_to_none=True)
-        (lp + lg).backward()
-        opt.step()
+    def __init__(self, size: Mapping[str, Any], path: Mapping[str, Any], seed: int = 0) -> None:
+        torch.manual_seed(seed)
+        # eager priors in both paths: the compiled kernel's first call costs a minute on this CPU and is shared
+        model = {**size, "channels_last": path["channels_last"], "priors": {"compile": False}}
+        self.module = PPPLitModule(model=model, objects=[])
+        self.opt = make_optimizer(self.module.parameters(), path["optim"])
+        self.bf16 = path["precision"].startswith("bf16")
+        self.losses: list[float] = []
 
-    t = median_time(step, iters, f"train B={B}")
-    return {"samples_per_s": round(B / t, 3), "step_s": round(t, 3), "iters": iters, "peak_rss_gb_so_far": round(rss_gb(), 2)}
+    def step(self, batch: Batch) -> None:
+        with torch.autocast("cpu", torch.bfloat16) if self.bf16 else nullcontext():
+            loss, _ = self.module.compute_loss(self.module(batch), batch)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        self.losses.append(float(loss.detach()))
 
-
-def bench_inference(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
-    b = make_batch(B, cfg["in_size"], cfg["out_size"], seed=1)
-    args = forward_args(b)
-
-    def fp32() -> None:
-        with torch.inference_mode():
-            net(*args)
-
-    t32 = median_time(fp32, iters, f"infer fp32 B={B}")
-    with torch.inference_mode():
-        ref = net(*args)
-    fast = net.infer(*args)  # converts the weights to channels-last once (kept for the timing below)
-    t16 = median_time(lambda: net.infer(*args), iters, f"infer bf16 B={B}")
-    net.to(memory_format=torch.contiguous_format)  # back to the float32 layout for the next measurement
-    diff = {name: round(float((a - f).abs().max()), 5) for name, a, f in zip(ref._fields, ref, fast) if a is not None}
-    return {
-        "fp32_roi_per_s": round(B / t32, 3),
-        "bf16_channels_last_roi_per_s": round(B / t16, 3),
-        "bf16_speedup": round(t32 / t16, 3),
-        "bf16_max_abs_diff": diff,
-        "iters": iters,
-    }
+    @torch.no_grad()
+    def rotation_errors(self, batches: list[Batch]) -> torch.Tensor:
+        self.module.eval()
+        errors = [rotation_error(self.module(b).R_allo.float(), b["R_allo"], sym_R=b["sym_R"]) for b in batches]
+        self.module.train()
+        return torch.cat(errors)
 
 
-def bench_stages(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
-    b = make_batch(B, cfg["in_size"], cfg["out_size"], seed=2)
-    times: dict[str, list[float]] = {"priors": [], "encoders": [], "decoder": [], "pnp": []}
-    with torch.inference_mode():
-        for i in tqdm(range(iters + 1), desc=f"stages B={B}", leave=False):
+def forever(dm: PolarDataModule) -> Iterator[Batch]:
+    while True:
+        yield from dm.train_dataloader()
+
+
+def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int) -> PolarDataModule:
+    dm = PolarDataModule(root, ["can"], in_size=size["in_size"], out_size=size["out_size"], batch_size=batch,
+                         num_workers=0, pin_memory=False, cache_bytes=cache_bytes)
+    dm.setup("fit")
+    return dm
+
+
+def interleaved(runs: dict[str, Callable[[], int]], steps: int) -> dict[str, float]:
+    """samples/s of each run, timed step by step in turn so that the load hits all alike (median)."""
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(steps):
+        for name, run in runs.items():
             t0 = time.perf_counter()
-            priors = net.compute_priors(b["quad"], b["eta"], b["K_roi"])
-            t1 = time.perf_counter()
-            pyramids = net.encode(b["quad"], priors)
-            t2 = time.perf_counter()
-            maps = net.decode(pyramids)
-            t3 = time.perf_counter()
-            net.pnp(net.pnp_input(maps, b["coords2d"]), b["extents"])
-            t4 = time.perf_counter()
-            if i:  # first pass is the warm-up
-                for key, dt in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
-                    times[key].append(dt)
-    med = {k: statistics.median(v) for k, v in times.items()}
-    total = sum(med.values())
-    return {"share": {k: round(v / total, 4) for k, v in med.items()}, "ms_per_roi": {k: round(1e3 * v / B, 2) for k, v in med.items()}}
+            n = run()
+            times[name].append((time.perf_counter() - t0) / n)
+    return {name: round(1.0 / statistics.median(t), 3) for name, t in times.items()}
+
+
+def throughput(root: str, name: str, size: Mapping[str, Any], batch: int, steps: int, warm_epochs: int) -> dict[str, Any]:
+    paths = {"fp32_eager": fp32_path(), "default": default_path()}
+    trainers = {p: Trainer(size, spec) for p, spec in paths.items()}
+    loaders = {p: forever(data_module(root, size, batch, spec["cache_bytes"])) for p, spec in paths.items()}
+    batches_per_epoch = len(data_module(root, size, batch, 0).train_dataloader())
+    for p, trainer in trainers.items():  # warm-up: allocator, oneDNN primitives, and the default path's cache filled
+        for _ in range(warm_epochs * batches_per_epoch):
+            trainer.step(next(loaders[p]))
+
+    def loaded(p: str) -> Callable[[], int]:
+        def run() -> int:
+            b = next(loaders[p])
+            trainers[p].step(b)
+            return b["quad"].shape[0]
+        return run
+
+    cached = next(loaders["fp32_eager"])
+
+    def compute(trainer: Trainer) -> Callable[[], int]:
+        return lambda: (trainer.step(cached), cached["quad"].shape[0])[1]
+
+    with_loading = interleaved({p: loaded(p) for p in paths}, steps)
+    without = interleaved({p: compute(t) for p, t in trainers.items()}, steps)
+    out: dict[str, Any] = {
+        "config": dict(size),
+        "with_loading": {**with_loading, "speedup": round(with_loading["default"] / with_loading["fp32_eager"], 3)},
+        "without_loading": {**without, "speedup": round(without["default"] / without["fp32_eager"], 3)},
+    }
+    if name == "demo":
+        bf16 = {f"bf16_{layout}": Trainer(size, {**fp32_path(), "precision": "bf16-mixed", "channels_last": layout == "channels_last"})
+                for layout in ("nchw", "channels_last")}
+        for trainer in bf16.values():
+            trainer.step(cached)
+        out["without_loading"].update(interleaved({p: compute(t) for p, t in bf16.items()}, max(1, steps // 2)))
+    return out
+
+
+def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
+    size = SIZES["demo"]
+    # the same optimizer in both: the parity of precision and layout only
+    paths = {"fp32_eager": fp32_path(), "default": default_path()}
+    trainers = {p: Trainer(size, {**spec, "optim": PARITY_OPTIM}) for p, spec in paths.items()}
+    loader = forever(data_module(root, size, batch, 0))
+    for _ in range(steps):
+        b = next(loader)
+        for trainer in trainers.values():
+            trainer.step(b)
+    dm = data_module(root, size, batch, 0)
+    dm.setup("test")
+    held_out, n = [], 0
+    for b in dm.test_dataloader():
+        held_out.append(b)
+        n += b["quad"].shape[0]
+        if n >= eval_rois:
+            break
+    out: dict[str, Any] = {"steps": steps, "optimizer": PARITY_OPTIM}
+    for p, trainer in trainers.items():
+        errors = trainer.rotation_errors(held_out)[:eval_rois]
+        out[p] = {"final_loss": round(statistics.fmean(trainer.losses[-20:]), 5), "re_median_deg": round(float(errors.median()), 2),
+                  "eval_rois": int(errors.numel())}
+    out["loss_ratio"] = round(out["default"]["final_loss"] / out["fp32_eager"]["final_loss"], 4)
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--iters", type=int, default=2, help="timed iterations per measurement (median)")
-    parser.add_argument("--iters-b32", type=int, default=1, help="timed iterations of batch >= 32 measurements")
-    parser.add_argument("--paper-b32-train", action="store_true", help="also train the paper size at batch 32 (~10 GB)")
-    parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
-    parser.add_argument("--batches", nargs="+", type=int, default=[8, 32])
+    parser.add_argument("--steps", type=int, default=4, help="timed steps per path and measurement (median)")
+    parser.add_argument("--warm-epochs", type=int, default=1, help="untimed epochs before timing (fills the frame cache)")
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--frames", type=int, default=160, help="frames rendered (half are test frames)")
+    parser.add_argument("--sizes", nargs="+", default=list(SIZES), choices=list(SIZES))
+    parser.add_argument("--parity-steps", type=int, default=300, help="0 skips the accuracy-parity run")
+    parser.add_argument("--eval-rois", type=int, default=64)
+    parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
 
-    result: dict = {
-        "benchmark": "train",
-        "device": "cpu",
-        "cpu": platform.processor() or platform.machine(),
-        "torch": torch.__version__,
-        "threads": torch.get_num_threads(),
-        "variant": "full/dual",
-        "note": "medians; shared machine, timings noisy; bf16 accuracy measured on a randomly initialised network and random inputs",
+    result: dict[str, Any] = {
+        "benchmark": "train", "torch": torch.__version__, "threads": args.threads, "batch": args.batch,
+        "native_bf16": cpu_has_native_bf16(), "default_path": {k: v for k, v in default_path().items() if k != "optim"},
+        "default_optim": default_path()["optim"]["_target_"],
     }
-    for name in args.configs:
-        cfg = CONFIGS[name]
-        with torch.device("meta"):
-            params = sum(p.numel() for p in PPPNet(**cfg).parameters())
-        entry: dict = {"config": cfg, "params": params, "train": {}, "inference": {}}
-        for B in args.batches:
-            if name == "paper" and B >= 32 and not args.paper_b32_train:
-                entry["train"][f"b{B}"] = {"skipped": "memory: ~10 GB peak RSS on a shared machine (--paper-b32-train runs it)"}
-                continue
-            entry["train"][f"b{B}"] = bench_training(cfg, B, args.iters_b32 if B >= 32 else args.iters)
-        torch.manual_seed(0)
-        net = PPPNet(**cfg).eval()
-        for B in args.batches:
-            entry["inference"][f"b{B}"] = bench_inference(net, B, args.iters_b32 if B >= 32 else args.iters, cfg)
-        entry["stages_b8"] = bench_stages(net, 8, args.iters, cfg)
-        result[name] = entry
-    if "paper" in result and "reduced" in result:
-        p, r = result["paper"], result["reduced"]
-        result["ratio_reduced_over_paper_infer_b8"] = round(
-            r["inference"]["b8"]["fp32_roi_per_s"] / p["inference"]["b8"]["fp32_roi_per_s"], 3
-        ) if "b8" in p["inference"] and "b8" in r["inference"] else None
-    result["peak_rss_gb"] = round(rss_gb(), 2)
+    load = [os.getloadavg()[0]]
+    with tempfile.TemporaryDirectory() as root:
+        t0 = time.perf_counter()
+        write_dataset(root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), split=0.5, seed=0, progress=False)
+        result["render_s"] = round(time.perf_counter() - t0, 1)
+        for name in args.sizes:
+            result[name] = throughput(root, name, SIZES[name], args.batch, args.steps, args.warm_epochs)
+            load.append(os.getloadavg()[0])
+        if args.parity_steps > 0:
+            result["parity"] = parity(root, args.batch, args.parity_steps, args.eval_rois)
+            load.append(os.getloadavg()[0])
+    result["load_1min"] = [round(x, 2) for x in load]
     print(json.dumps(result))
 
 

@@ -19,7 +19,7 @@ from pppkit.models.fusion import (
     PriorFusion,
     encode_aolp,
 )
-from pppkit.models.pppnet import FUSIONS, VARIANTS, PPPNet, PPPNetOutput, VariantSpec
+from pppkit.models.pppnet import FUSIONS, VARIANTS, PPPNet, PPPNetOutput, VariantSpec, cpu_has_native_bf16
 
 __all__ = [
     "FUSIONS",
@@ -38,5 +38,6 @@ __all__ = [
     "SkipDecoder",
     "VariantSpec",
     "adapt_input_conv",
+    "cpu_has_native_bf16",
     "encode_aolp",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -14,7 +15,7 @@ from pppkit.models.fusion import PolarFusion, PriorFusion, encode_aolp
 from pppkit.pnp import PatchPnP, PatchPnPOutput
 from pppkit.polar import PolarPriors, PolarPriorsResult, view_directions
 
-__all__ = ["FUSIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec"]
+__all__ = ["FUSIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec", "cpu_has_native_bf16"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,32 @@ VARIANTS: dict[str, VariantSpec] = {
 }
 #: "dual": a dedicated encoder per modality (PPP-Net); "concat": all inputs stacked into one encoder (Deep SfP).
 FUSIONS = ("dual", "concat")
+
+
+def cpu_has_native_bf16() -> bool:
+    """Whether this CPU has bfloat16 instructions (AVX512-BF16 or AMX, Cooper/Sapphire Rapids and later).
+
+    Without them oneDNN emulates bfloat16 (its ``jit_bf16:avx512_core`` kernels widen to float32
+    around every FMA): convolutions under bfloat16 autocast then run 2-3x *slower* than in float32,
+    backward passes included, so bfloat16 pays only where this returns True.
+
+    Example:
+        >>> isinstance(cpu_has_native_bf16(), bool)
+        True
+    """
+    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+
+
+def _warn_if_emulated_bf16(device: torch.device) -> None:
+    if device.type != "cpu" or not torch.is_autocast_enabled("cpu"):
+        return
+    if torch.get_autocast_dtype("cpu") == torch.bfloat16 and not cpu_has_native_bf16():
+        warnings.warn(
+            "PPPNet under CPU bfloat16 autocast on a CPU without AVX512-BF16/AMX: oneDNN emulates bfloat16 "
+            "and the convolutions run 2-3x slower than float32 (trainer.precision=32-true is faster here)",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 class PPPNetOutput(NamedTuple):
@@ -91,6 +118,13 @@ class PPPNet(nn.Module):
         image_channels: colour channels C of the quadruplet (3 RGB, 1 mono).
         fusion_channels: channels of each fusion branch and of the fused encoder inputs.
         priors: keyword arguments of :class:`~pppkit.polar.PolarPriors`.
+        channels_last: keep the 4-D weights, and so the activations and gradients of every
+            convolution, in the channels-last (NHWC) layout. oneDNN's CPU convolutions compute in
+            NHWC or blocked layouts: in NCHW every convolution reorders its input, output and
+            gradients (about 530 reorders per training step at the demo size, a fifth of the
+            step in float32; in bfloat16 NCHW also falls onto slow emulated kernels). Values are
+            unchanged. A submodule assigned after construction keeps its own layout: call
+            ``net.to(memory_format=torch.channels_last)`` again.
 
     Paper size (default): ResNet-34, 256 → 64, width 256. Reduced CPU size: ``encoder_depth=18,
     in_size=128, out_size=32, decoder_width=128``.
@@ -118,6 +152,7 @@ class PPPNet(nn.Module):
         image_channels: int = 3,
         fusion_channels: int = 16,
         priors: dict[str, Any] | None = None,
+        channels_last: bool = False,
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
@@ -159,6 +194,11 @@ class PPPNet(nn.Module):
             if pnp_kwargs.setdefault(key, value) != value:
                 raise ValueError(f"patch_pnp[{key!r}] must be {value} for this network, got {pnp_kwargs[key]}")
         self.pnp = PatchPnP(**pnp_kwargs)
+        self.channels_last = bool(channels_last)
+        if self.channels_last:
+            # a parameter keeps its layout through load_state_dict (copy_) and its gradients and
+            # optimiser states are allocated like it, so converting once here holds for training
+            self.to(memory_format=torch.channels_last)
 
     # -- stages (public so that the benchmark and custom models can time or reuse each one) --
 
@@ -220,6 +260,7 @@ class PPPNet(nn.Module):
             :class:`PPPNetOutput`.
         """
         self._check_inputs(quad, eta, coords2d, extents, K_roi)
+        _warn_if_emulated_bf16(quad.device)
         maps = self.decode(self.encode(quad, self.compute_priors(quad, eta, K_roi)))
         pose = self.pnp(self.pnp_input(maps, coords2d), extents)
         return PPPNetOutput(maps.mask_logits, maps.normals, maps.nocs, pose.rot6d, pose.R_allo, pose.site)

@@ -10,3 +10,4 @@ fusion: dual           # dual (two encoders, authors' design) | concat (one enco
 coord_channels: 2      # 2D coordinate map channels fed to Patch-PnP
 patch_pnp: null        # extra PatchPnP kwargs (hidden, num_convs, fc_dims, norm, ...); null = defaults
 priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true}
+channels_last: true    # NHWC weights/activations: no NCHW<->blocked reorders around each CPU convolution (same values)
