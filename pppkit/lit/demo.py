@@ -4,13 +4,15 @@ Steps, all configured by ``conf/experiment/demo.yaml`` (Hydra overrides can be a
 
 1. render the demo's simulated dataset with :func:`pppkit.data.write_dataset` (resumable);
 2. evaluate the *untrained* network (the training run's initialisation, same seed);
-3. train the full PPP-Net at the reduced CPU size for a fixed wall-clock budget;
-4. evaluate the trained network (``report.md``, ``report.json``, BOP CSVs, pictures);
+3. train the full PPP-Net at the small CPU size for a fixed number of optimisation steps,
+   validating on the validation split (drawn from the training frames) to choose the checkpoint;
+4. evaluate the chosen checkpoint once on the test split (``report.md``, ``report.json``, BOP
+   CSVs, pictures) and plot the learning curve (``learning_curve.png``);
 5. print Patch-PnP and RANSAC-PnP ADD(-S) recall, untrained vs trained, and where everything is.
 
 Usage::
 
-    python -m pppkit.lit.demo [--out outputs/demo] [--minutes 5] [hydra overrides ...]
+    python -m pppkit.lit.demo [--out outputs/demo] [--steps 1500] [hydra overrides ...]
 """
 
 from __future__ import annotations
@@ -60,27 +62,37 @@ def comparison_table(untrained: dict[str, Any], trained: dict[str, Any], methods
     return "\n".join(lines)
 
 
-def run_demo(out_dir: str | Path = "outputs/demo", overrides: Sequence[str] = (), minutes: float | None = None) -> dict[str, Any]:
+def _degrees(value: float | None) -> str:
+    return "–" if value is None else f"{value:.1f}°"
+
+
+def run_demo(
+    out_dir: str | Path = "outputs/demo", overrides: Sequence[str] = (), steps: int | None = None, threads: int | None = None
+) -> dict[str, Any]:
     """Run the demo end to end; returns a summary dict (also written to ``<out_dir>/demo.json``).
 
     Args:
-        out_dir: where the run goes (``train/``, ``untrained/``, ``demo.md``, ``demo.json``).
+        out_dir: where the run goes (``train/``, ``untrained/``, ``demo.md``, ``demo.json``,
+            ``learning_curve.png``).
         overrides: Hydra overrides applied after ``experiment=demo``.
-        minutes: training wall-clock budget (overrides ``trainer.max_time``).
+        steps: optimisation steps (overrides ``trainer.max_steps``).
+        threads: torch threads (default: every core; on a busy machine fewer threads than cores
+            avoid the spin-waiting of oversubscribed OpenMP threads).
     """
     import lightning as L
     import torch
     from hydra import compose, initialize_config_module
 
+    from pppkit.lit.curves import plot_learning_curve
     from pppkit.lit.data import build_datamodule, ensure_dataset, object_info
     from pppkit.lit.module import PPPLitModule
     from pppkit.lit.run import evaluate_net, run_train
 
-    torch.set_num_threads(max(1, os.cpu_count() or 1))
+    torch.set_num_threads(threads or max(1, os.cpu_count() or 1))
     out = Path(out_dir)
     extra = list(overrides)
-    if minutes is not None:
-        extra.append(f"trainer.max_time=00:00:{int(minutes):02d}:{int(round(60 * (minutes % 1))):02d}")
+    if steps is not None:
+        extra.append(f"trainer.max_steps={int(steps)}")
     with initialize_config_module("pppkit.conf", version_base="1.3"):
         cfg = compose("train", ["experiment=demo", *extra])
     t_start = time.perf_counter()
@@ -101,8 +113,8 @@ def run_demo(out_dir: str | Path = "outputs/demo", overrides: Sequence[str] = ()
     timings["eval_untrained_s"] = time.perf_counter() - t0
 
     print(
-        f"[demo] 3/4 training PPP-Net (full, small CPU size) for up to {cfg.trainer.max_time} / {cfg.trainer.max_epochs} epochs,"
-        " then 4/4 evaluating it",
+        f"[demo] 3/4 training PPP-Net (full, small CPU size) for {cfg.trainer.max_steps} steps "
+        f"(validation every {cfg.trainer.val_check_interval} steps chooses the checkpoint), then 4/4 evaluating it on the test split",
         flush=True,
     )
     t0 = time.perf_counter()
@@ -113,17 +125,29 @@ def run_demo(out_dir: str | Path = "outputs/demo", overrides: Sequence[str] = ()
     after = trained.eval
     timings["total_s"] = time.perf_counter() - t_start
 
+    curve = out / "learning_curve.png"
+    metrics_csv = out / "train" / "logs" / "metrics.csv"
+    if metrics_csv.is_file():
+        plot_learning_curve(metrics_csv, curve, val_key=f"val/{cfg.pnp.primary}/add_s@0.1d", title="pppkit demo: training loss and validation ADD(-S)@0.1d")
     methods = list(cfg.pnp.methods)
     table = comparison_table(before.report, after.report, methods)
     primary = str(cfg.pnp.primary)
     gain = (after.score or 0.0) - (before.score or 0.0)
     pictures = {k: str(v) for k, v in after.files.items() if k in ("overlays", "sheet")}
+    if curve.is_file():
+        pictures["learning_curve"] = str(curve)
+    summary_primary = after.report["summary"][primary]
+    scene = dict(cfg.data.render.get("config") or {})
     md = "\n".join(
         [
             "# pppkit demo: PPP-Net trained on the CPU",
             "",
-            f"- objects: {list(cfg.data.objects)}, {len(before.result.poses[primary]['obj_id'])} test ROIs, "
-            f"{trained.global_step} training steps (batch {cfg.data.batch_size}), lr {cfg.optim.lr}",
+            f"- objects: {list(cfg.data.objects)}, {cfg.data.render.num_frames} rendered frames "
+            f"({cfg.data.render.split:.0%} for training, {cfg.data.val_fraction:.0%} of those for validation), "
+            f"poses: {scene.get('rotation', 'uniform')}, {len(before.result.poses[primary]['obj_id'])} test ROIs",
+            f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
+            f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}",
+            f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
             f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth}, ROI {cfg.model.in_size} → {cfg.model.out_size}, "
             f"decoder width {cfg.model.decoder_width}",
             f"- time: render {timings['render_s']:.0f} s, untrained eval {timings['eval_untrained_s']:.0f} s, "
@@ -131,7 +155,8 @@ def run_demo(out_dir: str | Path = "outputs/demo", overrides: Sequence[str] = ()
             "",
             table,
             "",
-            f"{primary} ADD(-S) recall at 0.1 d: untrained {100 * (before.score or 0):.1f} % → trained {100 * (after.score or 0):.1f} %",
+            f"{primary} ADD(-S) recall at 0.1 d: untrained {100 * (before.score or 0):.1f} % → trained {100 * (after.score or 0):.1f} %; "
+            f"median rotation error {_degrees(summary_primary.get('re_median'))}",
             "",
             f"- trained report: {after.files['report_md']}",
             f"- untrained report: {before.files['report_md']}",
@@ -160,12 +185,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Console entry point ``pppkit-demo`` (= ``python -m pppkit.lit.demo`` = ``make demo``)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
-    parser.add_argument("--minutes", type=float, default=None, help="training wall-clock budget (default: experiment/demo.yaml)")
+    parser.add_argument("--steps", type=int, default=None, help="optimisation steps (default: experiment/demo.yaml)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: every core)")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. data.objects=[cup] optim.lr=5e-4")
     args = parser.parse_args(argv)
     # a deprecation inside Lightning's own pytree helper, printed once per fit: noise for demo users
     warnings.filterwarnings("ignore", message=".*LeafSpec.*")
-    run_demo(args.out, args.overrides, args.minutes)
+    run_demo(args.out, args.overrides, args.steps, args.threads)
 
 
 if __name__ == "__main__":

@@ -1,45 +1,48 @@
 # @package _global_
-# The CPU demo (`make demo`, `pppkit-demo`): full PPP-Net (dual encoders + physical priors) at
-# the small CPU size (ResNet-18, ROI 64 -> 16, decoder width 64) trained for a fixed wall-clock
-# budget (trainer.max_time) on a small simulated dataset of the can (half-resolution camera,
-# 306x256, 400 frames, 60 % for training; the paper trains on ~10 %).
-# Tuned for minutes instead of the paper's 200 epochs:
-#   - lr 2e-3 (20x the paper's 1e-4), no decay;
-#   - milder dynamic zoom-in (scale 0.9-1.1, shift 0.1 instead of 0.75-1.25, 0.25), so the few
-#     hundred steps are spent on the test-time ROI distribution;
-#   - data loading in the main process (num_workers 0): on 2 cores a loader process competing with
-#     the 2 compute threads slows training far more than it saves.
-# Use experiment=paper for the paper's setup.
+# The CPU demo (`make demo`, `pppkit-demo`): full PPP-Net (dual encoders + physical priors) at the
+# small CPU size (ResNet-18, ROI 64 -> 16, decoder width 64), trained for a fixed number of
+# optimisation steps on a simulated teapot (half-resolution camera 306x256, tabletop poses:
+# upright, any yaw, camera 15-75 deg above the table). The paper trains on ~10 % of its frames for
+# 200 epochs; a few minutes of CPU need more, more varied frames instead: 90 % of the frames
+# train (5 % of those validate and choose the checkpoint), 10 % are the test split.
+# Recipe: AdamW lr 2e-3, 50 warm-up steps then cosine to 1 %, stepped per optimisation step,
+# gradient clipping at 5, mild dynamic zoom-in, physics-safe photometric augmentation.
+# The paper's recipe is one override away: optim=adam scheduler=step. Use experiment=paper on a GPU.
 defaults:
   - override /model/size: small
   - override /trainer: cpu
+  - override /optim: adamw
+  - override /scheduler: cosine
 
 data:
   name: demo
-  objects: [can]
+  objects: [teapot]
   camera: {scale: 0.5}
   render:
-    num_frames: 400
-    split: 0.6
+    num_frames: 1500
+    split: 0.9
     workers: 2
     write_depth: false
+    config: {rotation: upright}
+  val_fraction: 0.05            # ~67 validation frames choose the checkpoint
   batch_size: 16
-  num_workers: 0
+  num_workers: 0                # on 2 cores a loader process competes with the 2 compute threads
   zoom_scale: [0.9, 1.1]
   zoom_shift: 0.1
 optim:
   lr: 2.0e-3
-scheduler:
-  step_size: 1000
-  gamma: 0.5
+  weight_decay: 1.0e-2
 trainer:
-  max_epochs: 100
-  max_time: "00:00:06:00"
-  check_val_every_n_epoch: 1000   # no validation during the short run; the demo evaluates after training
-  log_every_n_steps: 5
+  max_steps: 600                # what fits the 15-minute budget of `make demo` on 2 cores (install included)
+  max_epochs: -1
+  val_check_interval: 150       # validate every 150 optimisation steps (across epochs)
+  check_val_every_n_epoch: null
+  gradient_clip_val: 5.0
+  log_every_n_steps: 10
 checkpoint:
-  monitor: null                   # no best.ckpt; last.ckpt = the final state
+  monitor: val/${pnp.primary}/add_s@0.1d
+  mode: max
 eval:
-  max_samples: 120                # test ROIs evaluated (untrained and trained)
+  max_samples: null             # every test ROI
   overlays: 8
   sheet: 4

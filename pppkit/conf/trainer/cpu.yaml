@@ -8,6 +8,7 @@ max_epochs: 200
 max_steps: -1
 max_time: null         # wall-clock limit, e.g. "00:00:05:00" (DD:HH:MM:SS): training stops there
 check_val_every_n_epoch: 10
+val_check_interval: null   # int: validate every N optimisation steps (with check_val_every_n_epoch: null)
 log_every_n_steps: 10
 num_sanity_val_steps: 0
 gradient_clip_val: null
