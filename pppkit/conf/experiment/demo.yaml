@@ -33,9 +33,9 @@ optim:
   lr: 2.0e-3
   weight_decay: 1.0e-2
 trainer:
-  max_steps: 600                # what fits the 15-minute budget of `make demo` on 2 cores (install included)
+  max_steps: 500                # what fits the 15-minute budget of `make demo` on 2 cores (install included)
   max_epochs: -1
-  val_check_interval: 150       # validate every 150 optimisation steps (across epochs)
+  val_check_interval: 125       # validate every 125 optimisation steps (across epochs)
   check_val_every_n_epoch: null
   gradient_clip_val: 5.0
   log_every_n_steps: 10
