@@ -55,6 +55,7 @@ from .zoo import OBJECT_MATERIALS, ObjectModel, object_from_mesh
 
 __all__ = [
     "SAMPLE_KEYS",
+    "clip_window",
     "ObjectMeta",
     "PolarPoseDataset",
     "SimulatedPolarDataset",
@@ -418,6 +419,18 @@ class _RoiDataset(Dataset):
             zoom_shift=self.zoom_shift,
             bbox_jitter=0.0 if self.train else self.bbox_jitter,
         )
+
+
+def clip_window(window: Sequence[int], height: int, width: int) -> tuple[int, int, int, int]:
+    """A :func:`roi_window` clipped to an image of ``height`` x ``width`` (at least one pixel).
+
+    Example:
+        >>> clip_window((-5, 10, 40, 300), 240, 320)
+        (0, 10, 40, 240)
+    """
+    x0, y0 = min(max(int(window[0]), 0), width - 1), min(max(int(window[1]), 0), height - 1)
+    x1, y1 = max(min(int(window[2]), width), x0 + 1), max(min(int(window[3]), height), y0 + 1)
+    return x0, y0, x1, y1
 
 
 def _as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> Tensor:
@@ -784,8 +797,7 @@ class PolarPoseDataset(_RoiDataset):
             return cached
         raw = self._read_raw(index)
         H, W = raw["mask"].shape
-        x0, y0 = min(max(window[0], 0), W - 1), min(max(window[1], 0), H - 1)
-        x1, y1 = max(min(window[2], W), x0 + 1), max(min(window[3], H), y0 + 1)
+        x0, y0, x1, y1 = clip_window(window, H, W)
         out = {
             "quad": np.ascontiguousarray(raw["quad"][:, y0:y1, x0:x1]),
             **{k: np.ascontiguousarray(raw[k][y0:y1, x0:x1]) for k in ("mask", "normals", "nocs")},

@@ -124,9 +124,9 @@ class Predictor:
         _, C, H, W = quad.shape
         K_t = torch.as_tensor(np.asarray(K, dtype=np.float32)).reshape(3, 3)[None].expand(N, 3, 3).contiguous()
         center, size = bbox_to_roi(boxes_t, self.padding)
-        image = quad.float().reshape(1, 4 * C, H, W).expand(N, -1, -1, -1)
+        size = size.clamp_min(2.0)  # as the test-time data pipeline (make_sample) does
         batch = {
-            "quad": crop_roi(image, center, size, self.in_size).reshape(N, 4, C, self.in_size, self.in_size),
+            "quad": self._crop(quad.float().reshape(4 * C, H, W), boxes_t, center, size).reshape(N, 4, C, self.in_size, self.in_size),
             "eta": torch.tensor([float(self.objects[i]["eta"]) for i in ids]),
             "extents": torch.tensor([list(map(float, self.objects[i]["extents"])) for i in ids]),
             "K": K_t,
@@ -139,6 +139,22 @@ class Predictor:
         return {k: v.to(self.device) for k, v in batch.items()}
 
     @torch.no_grad()
+    def _crop(self, image: Tensor, boxes: Tensor, center: Tensor, size: Tensor) -> Tensor:
+        """ROIs cropped from each box's :func:`~pppkit.data.roi_window`, as the datasets crop them.
+
+        Sampling from the same window as :class:`~pppkit.data.PolarPoseDataset` (which caches only
+        that window of a frame) keeps the Predictor's input bit-for-bit the evaluation's input.
+        """
+        from pppkit.data.datasets import clip_window, roi_window
+
+        _, H, W = image.shape
+        rois = []
+        for box, c, s in zip(boxes, center, size):
+            x0, y0, x1, y1 = clip_window(roi_window(box.numpy(), padding=self.padding), H, W)
+            local = c[None] - c.new_tensor((x0, y0))
+            rois.append(crop_roi(image[None, :, y0:y1, x0:x1], local, s[None], self.in_size)[0])
+        return torch.stack(rois)
+
     def __call__(
         self,
         image: Tensor | np.ndarray,

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from lit_support import TINY, compose
+from pppkit.data.layout import load_split
 from pppkit.io import read_bop_results
 from pppkit.lit.data import build_datamodule
 from pppkit.lit.predictor import Predictor
@@ -45,7 +46,7 @@ def test_train_then_eval_writes_every_file(trained):
     for key in ("report_md", "report_json", "bop_patch", "bop_ransac", "overlays", "sheet"):
         assert ev.files[key].is_file() and ev.files[key].stat().st_size > 0, key
     report = json.loads(ev.files["report_json"].read_text())
-    assert report["info"]["num_rois"] == 4  # 8 frames, 50 % test
+    assert report["info"]["num_rois"] == _test_frames(root)  # every test frame of the 8, none of the val ones
     for m in ("patch", "ransac"):
         assert set(report["summary"][m]) >= {"add_s@0.02d", "add_s@0.05d", "add_s@0.1d", "re_median", "te_median"}
     assert set(report["timing_ms_per_roi"]) == {"priors", "network", "patch", "ransac"}
@@ -60,6 +61,13 @@ def test_train_then_eval_writes_every_file(trained):
         assert (row["scene_id"], row["im_id"], row["obj_id"]) == (poses["scene_id"][i], poses["im_id"][i], poses["obj_id"][i])
         np.testing.assert_allclose(row["R"], poses["R"][i], atol=1e-6)
         np.testing.assert_allclose(row["t"], poses["t"][i], atol=1e-6)
+
+
+def _test_frames(root) -> int:
+    """Test frames of the smoke dataset (each frame's split is a hash of seed, object and id)."""
+    split = load_split(root / "data")
+    assert not set(split["test"]["can"]) & set(split["val"]["can"])
+    return len(split["test"]["can"])
 
 
 def _without_times(metrics):
@@ -139,11 +147,11 @@ def test_eval_command_line_on_a_run_needs_no_data_overrides(trained, tmp_path):
     import subprocess
     import sys
 
-    _, _, out = trained
+    root, _, out = trained
     args = [f"ckpt={out.best_ckpt}", "eval.overlays=0", "eval.sheet=0", f"hydra.run.dir={tmp_path}"]
     code = "from pppkit.lit.cli import evaluate; evaluate()"
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["info"]["num_rois"] == 4  # the smoke run's test split, not the default dataset
+    assert report["info"]["num_rois"] == _test_frames(root)  # the smoke run's test split, not the default dataset
     assert _without_times(report["metrics"]) == _without_times(out.eval.report["metrics"])
