@@ -72,3 +72,14 @@ def test_eval_needs_a_checkpoint_and_render_composes():
     assert list(cfg.data.objects) == ["cup", "can"]
     for data in _names("data"):
         assert _compose("train.yaml", [f"data={data}"]).data is not None
+
+
+def test_top_level_conf_is_the_packaged_hydra_tree():
+    from pathlib import Path
+
+    import pppkit
+
+    root = Path(__file__).parents[2]
+    top = root / "conf" / "train.yaml"
+    assert top.is_file(), "conf/train.yaml must exist at the repository's top level"
+    assert top.resolve() == (Path(pppkit.__file__).parent / "conf" / "train.yaml").resolve()  # one tree, shipped in the wheel
