@@ -110,8 +110,8 @@ def bench_inference(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
     t32 = median_time(fp32, iters, f"infer fp32 B={B}")
     with torch.inference_mode():
         ref = net(*args)
-    fast = net.infer(*args)  # converts the weights to channels-last once (kept for the timing below)
-    t16 = median_time(lambda: net.infer(*args), iters, f"infer bf16 B={B}")
+    fast = net.infer(*args, bf16=True)  # converts the weights to channels-last once (kept for the timing below)
+    t16 = median_time(lambda: net.infer(*args, bf16=True), iters, f"infer bf16 B={B}")
     net.to(memory_format=torch.contiguous_format)  # back to the float32 layout for the next measurement
     diff = {name: round(float((a - f).abs().max()), 5) for name, a, f in zip(ref._fields, ref, fast) if a is not None}
     return {

@@ -109,6 +109,8 @@ class PPPNet(nn.Module):
         variant: one of :data:`VARIANTS`.
         fusion: ``"dual"`` or ``"concat"``.
         encoder_depth: ResNet depth, 18 or 34.
+        encoder_width: channels of the encoders' first stage (64 = torchvision's ResNets; later
+            stages double it, see :class:`ResNetEncoder`).
         decoder_width: channels of the decoder convolutions.
         in_size: ROI side S of the input quadruplet.
         out_size: side s of the dense outputs and of Patch-PnP's input.
@@ -153,6 +155,7 @@ class PPPNet(nn.Module):
         fusion_channels: int = 16,
         priors: dict[str, Any] | None = None,
         channels_last: bool = False,
+        encoder_width: int = 64,
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
@@ -173,16 +176,16 @@ class PPPNet(nn.Module):
         self.fusions = nn.ModuleDict()
         self.encoders = nn.ModuleDict()
         if not spec.polarised:
-            self.encoders["rgb"] = ResNetEncoder(encoder_depth, image_channels)
+            self.encoders["rgb"] = ResNetEncoder(encoder_depth, image_channels, encoder_width)
         elif fusion == "concat":
             joint = 4 * image_channels + 3 * polar_channels + (9 if spec.priors else 0)
-            self.encoders["joint"] = ResNetEncoder(encoder_depth, joint)
+            self.encoders["joint"] = ResNetEncoder(encoder_depth, joint, encoder_width)
         else:
             self.fusions["polar"] = PolarFusion(image_channels, polar_channels, fusion_channels, fusion_channels)
-            self.encoders["polar"] = ResNetEncoder(encoder_depth, fusion_channels)
+            self.encoders["polar"] = ResNetEncoder(encoder_depth, fusion_channels, encoder_width)
             if spec.priors:
                 self.fusions["physical"] = PriorFusion(fusion_channels, fusion_channels)
-                self.encoders["physical"] = ResNetEncoder(encoder_depth, fusion_channels)
+                self.encoders["physical"] = ResNetEncoder(encoder_depth, fusion_channels, encoder_width)
 
         channels = [encoder.channels for encoder in self.encoders.values()]
         self.decoder = SkipDecoder(channels, in_size, out_size, decoder_width)
@@ -273,7 +276,7 @@ class PPPNet(nn.Module):
         extents: Tensor,
         K_roi: Tensor | None = None,
         *,
-        bf16: bool = True,
+        bf16: bool | None = None,
         channels_last: bool = True,
     ) -> PPPNetOutput:
         """Fast inference: fusion, encoders and decoder under bfloat16 autocast, channels-last.
@@ -286,7 +289,9 @@ class PPPNet(nn.Module):
 
         Args:
             quad, eta, coords2d, extents, K_roi: as in :meth:`forward`.
-            bf16: use bfloat16 autocast for the convolutional trunk.
+            bf16: use bfloat16 autocast for the convolutional trunk; ``None`` (default) uses it
+                where the device computes bfloat16 natively (CUDA, or a CPU for which
+                :func:`cpu_has_native_bf16` holds): on other CPUs it is emulated and slower.
             channels_last: use the channels-last memory layout.
 
         Returns:
@@ -298,6 +303,8 @@ class PPPNet(nn.Module):
         if channels_last:
             # Outside inference mode: converted parameters must stay ordinary tensors for later training.
             self.to(memory_format=torch.channels_last)
+        if bf16 is None:
+            bf16 = quad.device.type == "cuda" or (quad.device.type == "cpu" and cpu_has_native_bf16())
         with torch.inference_mode():
             priors = self.compute_priors(quad, eta, K_roi)
             with torch.autocast(device_type=quad.device.type, dtype=torch.bfloat16, enabled=bf16):

@@ -86,7 +86,7 @@ def test_decoder_uses_skips_of_every_encoder():
 @pytest.mark.parametrize(("in_size", "out_size"), [(60, 15), (64, 64), (64, 24), (64, 0)])
 def test_decoder_rejects_bad_sizes(in_size, out_size):
     with pytest.raises(ValueError, match="in_size"):
-        SkipDecoder([ResNetEncoder.channels], in_size, out_size)
+        SkipDecoder([ResNetEncoder(18).channels], in_size, out_size)
 
 
 def test_heads_ranges_and_optional_normals():

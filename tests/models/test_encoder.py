@@ -96,6 +96,20 @@ def test_pyramid_shapes_any_channel_count(in_channels):
     ]
 
 
+@pytest.mark.parametrize("width", [16, 32])
+def test_narrow_width_scales_every_stage(width):
+    enc = ResNetEncoder(18, 5, width=width)
+    feats = enc(torch.randn(2, 5, 64, 64))
+    assert enc.channels == (width, width, 2 * width, 4 * width, 8 * width)
+    assert [f.shape[1] for f in feats] == list(enc.channels)
+    # the same blocks as ResNet-18: every convolution after the stem has (width / 64)**2 of its weights
+
+    def conv_weights(e: ResNetEncoder) -> int:
+        return sum(m.weight.numel() for n, m in e.named_modules() if isinstance(m, torch.nn.Conv2d) and n != "conv1")
+
+    assert conv_weights(enc) * (64 / width) ** 2 == conv_weights(ResNetEncoder(18, 5))
+
+
 def test_adapted_checkpoint_loads_for_other_channel_count():
     ckpt = adapt_input_conv(fake_checkpoint(34), 9)
     ResNetEncoder(34, in_channels=9).load_state_dict(ckpt, strict=True)
@@ -112,6 +126,8 @@ def test_bad_arguments():
         ResNetEncoder(50)
     with pytest.raises(ValueError, match="in_channels"):
         ResNetEncoder(18, 0)
+    with pytest.raises(ValueError, match="width"):
+        ResNetEncoder(18, 3, width=0)
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
         ResNetEncoder(18)(torch.zeros(1, 4, 32, 32))
     with pytest.raises(ValueError, match="conv1.weight"):

@@ -254,7 +254,7 @@ def test_infer_matches_forward():
     exact = net.infer(*x, bf16=False, channels_last=False)
     for name, a, b in zip(ref._fields, ref, exact):
         torch.testing.assert_close(a, b, msg=name)
-    fast = net.infer(*x)  # bf16 trunk, channels-last weights
+    fast = net.infer(*x, bf16=True)  # bf16 trunk, channels-last weights
     assert net.encoders["polar"].conv1.weight.is_contiguous(memory_format=torch.channels_last)
     assert all(t.dtype == torch.float32 for t in fast if t is not None)
     assert (fast.nocs - ref.nocs).abs().max() < 0.05
@@ -262,6 +262,23 @@ def test_infer_matches_forward():
     # channels-last weights change nothing in float32
     with torch.no_grad():
         torch.testing.assert_close(net(*x).nocs, ref.nocs, atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_infer_uses_bf16_by_default_only_where_native(monkeypatch, native):
+    import pppkit.models.pppnet as pppnet_module
+
+    monkeypatch.setattr(pppnet_module, "cpu_has_native_bf16", lambda: native)
+    torch.manual_seed(0)
+    net = PPPNet(**TINY).eval()
+    x = inputs()
+    default = net.infer(*x)
+    explicit = net.infer(*x, bf16=native)
+    for name, a, b in zip(default._fields, default, explicit):
+        torch.testing.assert_close(a, b, msg=name)
+    if not native:  # float32 trunk: forward's values
+        with torch.no_grad():
+            torch.testing.assert_close(default.nocs, net(*x).nocs, atol=1e-5, rtol=1e-5)
 
 
 def test_training_still_works_after_infer():

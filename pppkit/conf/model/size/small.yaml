@@ -3,6 +3,7 @@
 # decoder width 64 (about 1/4 of the `cpu` size's compute; with the half-resolution demo camera a
 # 64x64 ROI is close to the objects' native pixel size).
 encoder_depth: 18
+encoder_width: 64           # channels of the first stage (64 = torchvision ResNet; later stages double it)
 decoder_width: 64
 in_size: 64
 out_size: 16

@@ -1,6 +1,7 @@
 # @package model
 # Tiny size for tests and smoke runs: ResNet-18, 64x64 ROI in, 16x16 maps out, decoder width 32.
 encoder_depth: 18
+encoder_width: 64           # channels of the first stage (64 = torchvision ResNet; later stages double it)
 decoder_width: 32
 in_size: 64
 out_size: 16
