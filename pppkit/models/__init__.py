@@ -19,10 +19,11 @@ from pppkit.models.fusion import (
     PriorFusion,
     encode_aolp,
 )
-from pppkit.models.pppnet import FUSIONS, VARIANTS, PPPNet, PPPNetOutput, VariantSpec, cpu_has_native_bf16
+from pppkit.models.pppnet import FUSIONS, MASK_ATTENTIONS, VARIANTS, PPPNet, PPPNetOutput, VariantSpec, cpu_has_native_bf16
 
 __all__ = [
     "FUSIONS",
+    "MASK_ATTENTIONS",
     "RESNET_LAYERS",
     "VARIANTS",
     "BasicBlock",

@@ -15,7 +15,7 @@ from pppkit.models.fusion import PolarFusion, PriorFusion, encode_aolp
 from pppkit.pnp import PatchPnP, PatchPnPOutput
 from pppkit.polar import PolarPriors, PolarPriorsResult, view_directions
 
-__all__ = ["FUSIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec", "cpu_has_native_bf16"]
+__all__ = ["FUSIONS", "MASK_ATTENTIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec", "cpu_has_native_bf16"]
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,9 @@ VARIANTS: dict[str, VariantSpec] = {
 }
 #: "dual": a dedicated encoder per modality (PPP-Net); "concat": all inputs stacked into one encoder (Deep SfP).
 FUSIONS = ("dual", "concat")
+#: How the predicted mask enters Patch-PnP (GDRNPP's ``MASK_ATTENTION``): not at all (PPP-Net, GDR-Net),
+#: multiplying NOCS and normals (``"mul"``), or as an extra input channel (``"concat"``).
+MASK_ATTENTIONS = ("none", "mul", "concat")
 
 
 def cpu_has_native_bf16() -> bool:
@@ -111,6 +114,10 @@ class PPPNet(nn.Module):
         encoder_depth: ResNet depth, 18 or 34.
         encoder_width: channels of the encoders' first stage (64 = torchvision's ResNets; later
             stages double it, see :class:`ResNetEncoder`).
+        mask_attention: how the predicted mask enters Patch-PnP, one of :data:`MASK_ATTENTIONS`.
+            The NOCS and normals losses see only the object's pixels, so outside the mask those
+            maps are whatever the decoder makes of the background; ``"mul"`` weights them by the
+            predicted mask probability, ``"concat"`` appends it as a channel.
         decoder_width: channels of the decoder convolutions.
         in_size: ROI side S of the input quadruplet.
         out_size: side s of the dense outputs and of Patch-PnP's input.
@@ -156,18 +163,22 @@ class PPPNet(nn.Module):
         priors: dict[str, Any] | None = None,
         channels_last: bool = False,
         encoder_width: int = 64,
+        mask_attention: str = "none",
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
         if fusion not in FUSIONS:
             raise ValueError(f"fusion must be one of {FUSIONS}, got {fusion!r}")
+        if mask_attention not in MASK_ATTENTIONS:
+            raise ValueError(f"mask_attention must be one of {MASK_ATTENTIONS}, got {mask_attention!r}")
         if image_channels < 1 or coord_channels < 0:
             raise ValueError(f"need image_channels >= 1 and coord_channels >= 0, got {image_channels}, {coord_channels}")
         spec = VARIANTS[variant]
         self.variant, self.fusion, self.spec = variant, fusion, spec
         self.in_size, self.out_size = in_size, out_size
         self.image_channels, self.coord_channels = image_channels, coord_channels
+        self.mask_attention = mask_attention
 
         priors = dict(priors or {})
         self.priors = PolarPriors(**priors) if spec.polarised else None
@@ -192,7 +203,7 @@ class PPPNet(nn.Module):
         self.heads = GeometryHeads(decoder_width, normals=spec.normals)
 
         pnp_kwargs = dict(patch_pnp or {})
-        pnp_channels = 3 + (3 if spec.normals else 0) + coord_channels
+        pnp_channels = 3 + (3 if spec.normals else 0) + (1 if mask_attention == "concat" else 0) + coord_channels
         for key, value in (("in_channels", pnp_channels), ("in_size", out_size)):
             if pnp_kwargs.setdefault(key, value) != value:
                 raise ValueError(f"patch_pnp[{key!r}] must be {value} for this network, got {pnp_kwargs[key]}")
@@ -243,9 +254,16 @@ class PPPNet(nn.Module):
         return self.heads(self.decoder(pyramids))
 
     def pnp_input(self, maps: GeometryMaps, coords2d: Tensor) -> Tensor:
-        """Patch-PnP's input ``cat(NOCS, normals, coords2d)`` (normals only where predicted)."""
-        parts = [maps.nocs] + ([maps.normals] if maps.normals is not None else []) + [coords2d.to(maps.nocs.dtype)]
-        return torch.cat(parts, dim=1)
+        """Patch-PnP's input ``cat(NOCS, normals, [mask], coords2d)`` (normals only where predicted).
+
+        With ``mask_attention="mul"`` NOCS and normals are multiplied by the mask probability
+        ``sigmoid(mask_logits)``; with ``"concat"`` the probability is a channel before ``coords2d``.
+        """
+        parts = [maps.nocs] + ([maps.normals] if maps.normals is not None else [])
+        if self.mask_attention != "none":
+            probability = torch.sigmoid(maps.mask_logits)
+            parts = [p * probability for p in parts] if self.mask_attention == "mul" else [*parts, probability]
+        return torch.cat([*parts, coords2d.to(maps.nocs.dtype)], dim=1)
 
     def forward(
         self, quad: Tensor, eta: Tensor | float, coords2d: Tensor, extents: Tensor, K_roi: Tensor | None = None

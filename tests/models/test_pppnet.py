@@ -173,6 +173,34 @@ def test_pnp_input_channels_follow_the_normals_head(tiny_full):
         torch.testing.assert_close(x[:, -2:], coords)
 
 
+@pytest.mark.parametrize("mode", ["mul", "concat"])
+def test_pnp_input_mask_attention(mode):
+    torch.manual_seed(0)
+    quad, eta, coords, extents = inputs()
+    net = PPPNet(mask_attention=mode, **TINY).eval()
+    with torch.no_grad():
+        maps = net.decode(net.encode(quad, net.compute_priors(quad, eta)))
+        x = net.pnp_input(maps, coords)
+    probability = torch.sigmoid(maps.mask_logits)
+    if mode == "mul":
+        assert net.pnp.in_channels == 8
+        torch.testing.assert_close(x[:, :3], maps.nocs * probability)
+        torch.testing.assert_close(x[:, 3:6], maps.normals * probability)
+    else:
+        assert net.pnp.in_channels == 9
+        torch.testing.assert_close(x[:, :6], torch.cat([maps.nocs, maps.normals], 1))
+        torch.testing.assert_close(x[:, 6:7], probability)
+    torch.testing.assert_close(x[:, -2:], coords)
+    with torch.no_grad():
+        out = net(quad, eta, coords, extents)
+    assert out.R_allo.shape == (quad.shape[0], 3, 3)
+
+
+def test_mask_attention_rejects_unknown_mode():
+    with pytest.raises(ValueError, match="mask_attention"):
+        PPPNet(mask_attention="add", **TINY)
+
+
 # ---- priors: perspective (K_roi) vs orthographic ----
 
 def sphere_scene(S=64, f=55.0, radius=1.0, depth=3.0):

@@ -8,6 +8,7 @@ defaults:
 variant: full          # full | rgb | polar_rgb | polar_rgb_normals  (paper Table 1)
 fusion: dual           # dual (two encoders, authors' design) | concat (one encoder, Deep-SfP style)
 coord_channels: 2      # 2D coordinate map channels fed to Patch-PnP
+mask_attention: none   # none (paper) | mul (NOCS, normals x predicted mask) | concat (mask as a Patch-PnP channel)
 patch_pnp: null        # extra PatchPnP kwargs (hidden, num_convs, fc_dims, norm, ...); null = defaults
 priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true}
 channels_last: true    # NHWC weights/activations: no NCHW<->blocked reorders around each CPU convolution (same values)
