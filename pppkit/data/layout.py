@@ -4,6 +4,7 @@
 root/
   models/models_info.json            BOP form (mm), + "name", "eta", "material" per object
   models/obj_{obj_id:06d}.ply        meshes in mm (BOP convention)
+  fingerprint.json                   what rendered it (pppkit.data.fingerprint): checked before reuse
   split.json                         {"train": {name: [im_id, ...]}, "val": {...}, "test": {...}, ...}
   <name>/                            one folder per object (scene_id = obj_id)
     pol/{im_id:06d}_{0,45,90,135}.png    RGB, 8 or 16 bit, linear radiance
@@ -25,6 +26,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import shutil
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
@@ -43,6 +45,14 @@ from pppkit.io import (
     save_scene_gt_info,
 )
 
+from .fingerprint import (
+    FINGERPRINT_FILE,
+    DatasetMismatchError,
+    fingerprint_diff,
+    fingerprint_hash,
+    load_fingerprint,
+    render_fingerprint,
+)
 from .raycast import DEFAULT_CAMERA, Camera
 from .sampling import seed_from
 from .simulator import Frame, SceneConfig, render_frame
@@ -101,9 +111,9 @@ def _write_png(path: Path, img: np.ndarray, params: Sequence[int] = ()) -> None:
     os.replace(tmp, path)
 
 
-def _write_json_atomic(path: Path, data: Any) -> None:
+def _write_json_atomic(path: Path, data: Any, indent: int | None = None) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data))
+    tmp.write_text(json.dumps(data, indent=indent))
     os.replace(tmp, path)
 
 
@@ -522,6 +532,67 @@ def _write_models(root: Path, objects: list[ObjectModel]) -> None:
     os.replace(tmp, models / "models_info.json")
 
 
+def _rendered_parts(root: Path) -> list[Path]:
+    """What a render wrote into ``root``: fingerprint, split, models/ and the object folders (those with ``.frames/``)."""
+    if not root.is_dir():
+        return []
+    parts = [root / name for name in (FINGERPRINT_FILE, "split.json", "models") if (root / name).exists()]
+    return parts + sorted(p for p in root.iterdir() if (p / ".frames").is_dir())
+
+
+def _value_at(fingerprint: Mapping[str, Any], key: str) -> str:
+    value: Any = fingerprint
+    for part in key.split("."):
+        value = value.get(part, "(absent)") if isinstance(value, Mapping) else "(absent)"
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _claim_root(root: Path, fingerprint: dict[str, Any], overwrite: bool) -> None:
+    """Check ``root`` against the render's fingerprint, clear it when ``overwrite`` and it differs, then store it.
+
+    An empty root, or one rendered with the same settings, is kept (its objects' entries merged).
+    A root rendered with other settings, or holding a render without a fingerprint (pppkit before
+    fingerprints), raises :class:`DatasetMismatchError`, unless ``overwrite``: then everything a
+    render wrote there (:func:`_rendered_parts`) is deleted first.
+    """
+    stored = load_fingerprint(root)
+    ways_out = (
+        "Render into another folder (pppkit-render: another data.name=...; write_dataset: another root), "
+        "or replace this dataset (data.overwrite=true; write_dataset(..., overwrite=True)): its render is "
+        "deleted and rendered afresh."
+    )
+    problem = None
+    if stored is None and _rendered_parts(root):
+        problem = (
+            f"{root}: holds a rendered dataset without {FINGERPRINT_FILE} (written by a pppkit without "
+            f"fingerprints): what rendered it cannot be checked. Read it as it is with data=layout "
+            f"data.root={root}. {ways_out}"
+        )
+    keys = fingerprint_diff(stored, fingerprint) if stored is not None else []
+    if keys:
+        changes = ", ".join(f"{k}: {_value_at(stored, k)} -> {_value_at(fingerprint, k)}" for k in keys[:8])
+        more = f" (and {len(keys) - 8} more)" if len(keys) > 8 else ""
+        problem = (
+            f"{root}: this dataset was rendered with other settings; the keys that differ "
+            f"(stored -> asked): {changes}{more}. {ways_out}"
+        )
+    if problem is not None:
+        if not overwrite:
+            raise DatasetMismatchError(problem)
+        for part in _rendered_parts(root):
+            if part.is_dir():
+                shutil.rmtree(part)
+            else:
+                part.unlink()
+        stored = None
+    merged = dict(fingerprint)
+    if stored is not None:
+        merged["objects"] = {**stored.get("objects", {}), **fingerprint["objects"]}
+    root.mkdir(parents=True, exist_ok=True)
+    _write_json_atomic(root / FINGERPRINT_FILE, {"hash": fingerprint_hash(merged), "fingerprint": merged}, indent=1)
+
+
 def write_dataset(
     root: str | Path,
     objects: Sequence[str | ObjectModel | Mapping[str, Any]] | str | None = None,
@@ -534,6 +605,7 @@ def write_dataset(
     camera: Camera | Mapping[str, Any] | None = None,
     config: SceneConfig | Mapping[str, Any] | None = None,
     write_depth: bool = True,
+    overwrite: bool = False,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Render a simulated dataset in the PPP-Net layout (resumable, atomic per frame, parallel).
@@ -546,6 +618,13 @@ def write_dataset(
     on ``(seed, object name, im_id)``, so rendering more frames later only adds frames. Objects
     rendered into ``root`` by earlier calls keep their splits.
 
+    ``root/fingerprint.json`` records what rendered the dataset (:mod:`pppkit.data.fingerprint`:
+    renderer version, camera, scene config, seed, split fractions, depth, each object's mesh and
+    material). A later call with other settings for an object the root holds raises
+    :class:`~pppkit.data.fingerprint.DatasetMismatchError` naming the keys that differ, and so
+    does a root rendered without a fingerprint; ``overwrite=True`` deletes that render first and
+    renders afresh.
+
     Args:
         root: output folder.
         objects: zoo names, :class:`ObjectModel` or mesh config mappings (default: all six).
@@ -557,10 +636,15 @@ def write_dataset(
         camera: :class:`Camera` or a mapping of its fields (default: the paper's camera).
         config: :class:`SceneConfig` or a mapping of its fields (bits, noise, clutter, ...).
         write_depth: also write ``depth/`` (BOP 16-bit depth).
+        overwrite: replace a render of ``root`` made with other settings (or without a fingerprint)
+            instead of raising; a render with the same settings is kept either way.
         progress: show a tqdm progress bar.
 
     Returns:
         Summary ``{"root", "rendered", "skipped", "objects", "num_frames"}``.
+
+    Raises:
+        DatasetMismatchError: ``root`` holds a render with other settings (or an unchecked one) and not ``overwrite``.
 
     Example:
         >>> import tempfile
@@ -579,7 +663,7 @@ def write_dataset(
     camera = camera or DEFAULT_CAMERA
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
-    root.mkdir(parents=True, exist_ok=True)
+    _claim_root(root, render_fingerprint(objs, camera, config, seed, split, val_fraction, write_depth), overwrite)
     _write_models(root, objs)
     todo, skipped = [], 0
     for k, obj in enumerate(objs):

@@ -48,6 +48,7 @@ from .raycast import (
 from .zoo import ObjectModel, get_object
 
 __all__ = [
+    "RENDERER_VERSION",
     "Frame",
     "Scene",
     "SceneConfig",
@@ -58,6 +59,11 @@ __all__ = [
     "sample_scene",
     "upright_rotation",
 ]
+
+
+#: Version of what the renderer draws, stored in every dataset fingerprint: raise it with any change
+#: that alters rendered bytes, so datasets rendered before the change are not silently reused.
+RENDERER_VERSION = 1
 
 
 @dataclass(frozen=True)

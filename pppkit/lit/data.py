@@ -11,7 +11,7 @@ from pppkit.lit.module import plain
 __all__ = ["DATAMODULE_EXCLUDE", "build_datamodule", "camera_from_config", "ensure_dataset", "object_info"]
 
 #: Keys of a ``data`` config that are not PolarDataModule arguments.
-DATAMODULE_EXCLUDE = ("name", "render", "camera")
+DATAMODULE_EXCLUDE = ("name", "render", "camera", "overwrite")
 
 
 def camera_from_config(camera: Mapping[str, Any] | None) -> Any:
@@ -35,7 +35,10 @@ def ensure_dataset(data_cfg: Mapping[str, Any], *, force: bool = False, progress
     """Render the simulated dataset of ``data_cfg`` where frames are missing (resumable, skips finished frames).
 
     A config without a ``render`` section (real data, or ``root: null`` for on-the-fly simulation)
-    is left alone unless ``force`` (then it is an error).
+    is left alone unless ``force`` (then it is an error). A dataset under ``root`` rendered with
+    other settings (its ``fingerprint.json``) raises
+    :class:`~pppkit.data.fingerprint.DatasetMismatchError`, unless ``data_cfg.overwrite`` is true:
+    then it is deleted and rendered afresh.
 
     Args:
         data_cfg: a ``data`` config (``root``, ``objects``, ``render``: :func:`pppkit.data.write_dataset` kwargs).
@@ -55,7 +58,12 @@ def ensure_dataset(data_cfg: Mapping[str, Any], *, force: bool = False, progress
 
     render = dict(render)
     write_dataset(
-        cfg["root"], cfg.get("objects"), camera=camera_from_config(cfg.get("camera")), progress=progress, **render
+        cfg["root"],
+        cfg.get("objects"),
+        camera=camera_from_config(cfg.get("camera")),
+        overwrite=bool(cfg.get("overwrite", False)),
+        progress=progress,
+        **render,
     )
     return Path(cfg["root"])
 

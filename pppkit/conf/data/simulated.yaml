@@ -13,6 +13,7 @@ render:                        # pppkit.data.write_dataset arguments
   val_fraction: ${data.val_fraction}  # of the training frames, written to split.json as "val"
   config: null                 # SceneConfig fields (distance, num_clutter, bits, noise, mosaic, ...)
   write_depth: true
+overwrite: false               # true: replace a dataset under this root rendered with other settings (fingerprint.json)
 # PolarDataModule arguments
 batch_size: 16
 val_batch_size: null
