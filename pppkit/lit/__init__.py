@@ -26,6 +26,7 @@ _EXPORTS = {
     "write_report": "pppkit.lit.report",
     "Predictor": "pppkit.lit.predictor",
     "image_to_quad": "pppkit.lit.predictor",
+    "CheckpointError": "pppkit.lit.checkpoint",
     "load_checkpoint": "pppkit.lit.checkpoint",
     "net_from_checkpoint": "pppkit.lit.checkpoint",
 }

@@ -56,6 +56,16 @@ def image_to_quad(image: Tensor | np.ndarray, pattern: str | None = None, *, sca
     return x.float() * (default_scale if scale is None else float(scale))
 
 
+def _check_boxes(boxes: Tensor, height: int, width: int) -> None:
+    """Raise ``ValueError`` naming the first box ``(x, y, w, h)`` that is not finite, has no area or lies outside the image."""
+    for i, box in enumerate(boxes.tolist()):
+        x, y, w, h = box
+        if not all(np.isfinite(box)) or w <= 0 or h <= 0:
+            raise ValueError(f"boxes[{i}] = {box} (x, y, w, h): not a box (non-finite, or no width or height)")
+        if x >= width or y >= height or x + w <= 0 or y + h <= 0:
+            raise ValueError(f"boxes[{i}] = {box} (x, y, w, h) lies entirely outside the {width}x{height} image")
+
+
 class Predictor:
     """Load a PPP-Net checkpoint and estimate poses of given objects in given boxes.
 
@@ -105,11 +115,16 @@ class Predictor:
         Args:
             quad: :math:`(4, C, H, W)` linear quadruplet (see :func:`image_to_quad`).
             K: :math:`(3, 3)` intrinsics of the image.
-            boxes: :math:`(N, 4)` boxes ``(x, y, w, h)`` in pixels (detections or GT).
+            boxes: :math:`(N, 4)` boxes ``(x, y, w, h)`` in pixels (detections or GT); each must
+                overlap the image and have a positive width and height.
             obj_ids: :math:`(N,)` object ids (keys of ``objects``).
 
         Returns:
             dict of :math:`(N, ...)` tensors on the predictor's device.
+
+        Raises:
+            ValueError: naming the argument: a box outside the image or empty, an unknown object id,
+                a quadruplet of the wrong shape.
         """
         boxes_t = torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
         ids = [int(i) for i in np.asarray(obj_ids).reshape(-1)]
@@ -122,6 +137,7 @@ class Predictor:
             raise ValueError(f"quad: expected (4, C, H, W), got {tuple(quad.shape)}")
         N = boxes_t.shape[0]
         _, C, H, W = quad.shape
+        _check_boxes(boxes_t, H, W)
         K_t = torch.as_tensor(np.asarray(K, dtype=np.float32)).reshape(3, 3)[None].expand(N, 3, 3).contiguous()
         center, size = bbox_to_roi(boxes_t, self.padding)
         size = size.clamp_min(2.0)  # as the test-time data pipeline (make_sample) does

@@ -121,7 +121,8 @@ class PolarPriors(nn.Module):
         """Compute the priors.
 
         Args:
-            quad: (B, N, C, H, W) linear images behind the polarisers (N = 4: 0, 45, 90, 135°).
+            quad: (B, N, C, H, W) linear images behind the polarisers (N = 4: 0, 45, 90, 135°);
+                channel-last input (more than 4 "channels" and a width of at most 4) is refused.
             eta: refractive index > 1: float or (B,).
             view_dirs: (B, 3, H, W) unit viewing rays (view_directions of the image's or ROI's
                 intrinsics); None = orthographic.
@@ -134,6 +135,11 @@ class PolarPriors(nn.Module):
         if quad.ndim != 5 or quad.shape[1] != len(self.angles):
             raise ValueError(f"quad must be (B, {len(self.angles)}, C, H, W), got {tuple(quad.shape)}")
         b, _, c, h, w = quad.shape
+        if c > 4 and w <= 4:  # e.g. (B, 4, H, W, 3): it would pass as H colour channels of width 3
+            raise ValueError(
+                f"quad must be (B, {len(self.angles)}, C, H, W), got {tuple(quad.shape)}: it looks channel-last "
+                f"(B, N, H, W, C) with C = {w}; pass quad.permute(0, 1, 4, 2, 3)"
+            )
         if view_dirs is not None:
             _check_dirs(view_dirs, (b, 3, h, w))
         eta = as_eta(eta, quad[:, 0, 0])

@@ -1,4 +1,5 @@
 import math
+import warnings
 
 import pytest
 import torch
@@ -15,6 +16,7 @@ from pppkit.polar import (
     sphere_normals,
     stokes_from_intensities,
 )
+from pppkit.polar import priors as priors_module
 
 SIZE = 96
 
@@ -144,6 +146,16 @@ def test_input_errors():
         PolarPriors()(torch.rand(2, 4, 1, 5, 5), torch.tensor([1.5, 1.5, 1.5]))
 
 
+@pytest.mark.parametrize("channels", [1, 3])
+def test_channel_last_quadruplet_is_refused(channels):
+    quad = torch.rand(2, 4, 3, 64, 48)
+    last = quad.permute(0, 1, 3, 4, 2)[..., :channels].contiguous()  # (B, 4, H, W, C)
+    with pytest.raises(ValueError, match=r"quad must be \(B, 4, C, H, W\), got \(2, 4, 64, 48, \d\): it looks channel-last"):
+        PolarPriors()(last, 1.5)
+    out = PolarPriors()(last.permute(0, 1, 4, 2, 3), 1.5)  # the permutation the message names
+    assert out.intensity.shape == (2, channels, 64, 48)
+
+
 def test_kernel_selection_keeps_small_and_differentiable_inputs_eager(monkeypatch):
     from pppkit.polar import priors as priors_module
 
@@ -174,8 +186,13 @@ def test_compiled_kernel_matches_eager():
     radiance = torch.rand(2, 3, 64, 64, generator=torch.Generator().manual_seed(0))
     quad = render_polarisation(n.expand(2, -1, -1, -1), d.expand(2, -1, -1, -1), 1.5, radiance, 0.5 * radiance)
     eta = torch.tensor([1.5, 2.75])
-    with torch.inference_mode():
+    priors = PolarPriors(compile=True)
+    with torch.inference_mode(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         eager = PolarPriors(compile=False)(quad, eta, d.expand(2, -1, -1, -1))
-        compiled = PolarPriors(compile=True)(quad, eta, d.expand(2, -1, -1, -1))
+        compiled = priors(quad, eta, d.expand(2, -1, -1, -1))
+    # a failed compile falls back to eager with a warning and switches compile off: the compiled path must have run
+    assert not [w for w in caught if "torch.compile failed" in str(w.message)], [str(w.message) for w in caught]
+    assert priors.compile is True and priors._select_kernel(quad, False) is priors_module._compiled_kernel()
     for a, b in zip(eager, compiled):
         torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
