@@ -2,9 +2,11 @@
 # CSVs (one per solver) and pictures into the run directory.
 #   pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt
 #   pppkit-eval ckpt=... data=layout data.root=/data/ppp_real/cup
-# The model configuration comes from the checkpoint. The test set is the training run's data
-# (<run>/config.yaml next to checkpoints/) with any data.* overrides on top, unless data=... picks
-# a data config or data_from_run=false (then the composed `data` below).
+# The model configuration comes from the checkpoint. The test set is the training data the
+# checkpoint records (its data config, root absolute; for older checkpoints <run>/config.yaml next
+# to checkpoints/) with any data.* overrides on top, unless data=... picks a data config or
+# data_from_run=false (then the composed `data` below). Data of objects the model does not know is
+# refused; the first line printed names the dataset, split, ROI count, objects and fingerprint.
 defaults:
   - data: simulated
   - pnp: patch

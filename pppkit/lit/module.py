@@ -84,6 +84,9 @@ class PPPLitModule(L.LightningModule):
             with a ``total_steps`` argument get the fit's optimisation steps.
         loss: ``{"pose": PoseLoss kwargs, "geometry": GeometryLoss kwargs}``.
         pnp: ``primary`` solver, ``methods`` evaluated and ``ransac`` kwargs of ``dense_ransac_pnp``.
+        data: what the model is trained on, ``{"config": data config, "fingerprint": dataset
+            fingerprint or None}`` (:func:`pppkit.lit.provenance.data_record`); ``pppkit-eval``
+            evaluates on it by default. None: not recorded.
 
     Logged: ``train/loss`` and every loss term ``train/<term>``; at validation ``val/loss``,
     ``val/<method>/...`` (ADD(-S) recall at 0.02/0.05/0.1 d, errors) and ``val/normals/...``.
@@ -97,6 +100,7 @@ class PPPLitModule(L.LightningModule):
         scheduler: Mapping[str, Any] | None = None,
         loss: Mapping[str, Any] | None = None,
         pnp: Mapping[str, Any] | None = None,
+        data: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
         hp = plain(
@@ -107,6 +111,7 @@ class PPPLitModule(L.LightningModule):
                 "scheduler": _with_defaults(scheduler, PAPER_SCHEDULER),
                 "loss": {"pose": {}, "geometry": {}, **dict(loss or {})},
                 "pnp": {"primary": "patch", "methods": list(METHODS), "ransac": {}, **dict(pnp or {})},
+                "data": None if data is None else dict(data),
             }
         )
         if hp["pnp"]["primary"] not in hp["pnp"]["methods"]:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from pppkit.lit.curves import plot_learning_curve
 from pppkit.lit.data import build_datamodule, ensure_dataset, object_info
 from pppkit.lit.evaluation import EvalResult, evaluate
 from pppkit.lit.module import PPPLitModule, plain
+from pppkit.lit.provenance import check_known_objects, data_record, describe_evaluation, describe_line, with_absolute_root
 from pppkit.lit.report import primary_score, write_report
 
 __all__ = [
@@ -146,13 +146,16 @@ def run_train(
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    cfg = with_absolute_root(cfg)  # config.yaml and the checkpoint name the data wherever eval runs from
+    from_config = datamodule is None or _same_root(datamodule, cfg.data)
     if datamodule is None:
         ensure_dataset(cfg.data)
         datamodule = build_datamodule(cfg.data, cfg.model.in_size, cfg.model.out_size, cfg.seed)
     objects = object_info(datamodule)
+    data = data_record(cfg.data, [str(o["name"]) for o in objects]) if from_config else None
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # right before the init: the demo rebuilds it
     module = PPPLitModule(
-        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp
+        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp, data=data
     )
     trainer, checkpoint, last_checkpoint = make_trainer(cfg, run_dir, callbacks)
     if trainer.is_global_zero:
@@ -178,9 +181,15 @@ def run_train(
             "checkpoint_selected_by": selection_note(cfg, ckpt == best, outcome.best_score),
         }
         outcome.eval = evaluate_net(
-            net, datamodule, cfg.eval, cfg.pnp, run_dir / "eval", objects=module.hparams["objects"], meta=meta
+            net, datamodule, cfg.eval, cfg.pnp, run_dir / "eval", objects=module.hparams["objects"], meta=meta, trained_on=data
         )
     return outcome
+
+
+def _same_root(datamodule: Any, data_cfg: Mapping[str, Any]) -> bool:
+    """Whether a DataModule given to :func:`run_train` reads the dataset ``data_cfg`` names (then the config describes it)."""
+    root, cfg_root = getattr(datamodule, "root", None), data_cfg.get("root")
+    return root is not None and cfg_root is not None and Path(str(root)).resolve() == Path(str(cfg_root)).resolve()
 
 
 def selection_note(cfg: DictConfig, is_best: bool, score: float | None) -> str:
@@ -211,12 +220,27 @@ def evaluate_net(
     meta: Mapping[str, Any] | None = None,
     device: str = "cpu",
     progress: bool = True,
+    trained_on: Mapping[str, Any] | None = None,
 ) -> EvalOutcome:
-    """Evaluate a network on the DataModule's test split; write report.md/json, BOP CSVs and pictures."""
+    """Evaluate a network on the DataModule's test split; write report.md/json, BOP CSVs and pictures.
+
+    Prints first what is evaluated (dataset path, split, ROI count, objects, the dataset's
+    fingerprint and whether it is the training data's: :func:`~pppkit.lit.provenance.describe_line`)
+    and records it in the report; refuses (``ValueError``) data holding objects that are not in
+    ``objects`` (the model's; empty = unchecked). ``trained_on``: the checkpoint's data record.
+    """
     out_dir = Path(out_dir)
     split = str(eval_cfg["split"])
     datamodule.setup("test" if split == "test" else "validate")
     loader = datamodule.test_dataloader() if split == "test" else datamodule.val_dataloader()
+    dataset = getattr(loader, "dataset", None)
+    max_samples = eval_cfg.get("max_samples")
+    num_rois = len(dataset) if hasattr(dataset, "__len__") else 0
+    facts = describe_evaluation(
+        datamodule, dataset, split, num_rois if max_samples is None else min(num_rois, int(max_samples)), trained_on
+    )
+    check_known_objects(objects, facts["objects"], facts["dataset"])
+    print(describe_line(facts), flush=True)
     names = {int(o["obj_id"]): str(o["name"]) for o in objects}
     result = evaluate(
         net,
@@ -227,7 +251,7 @@ def evaluate_net(
         ransac=plain(pnp_cfg["ransac"]),
         object_names=names or None,
         device=device,
-        max_samples=eval_cfg.get("max_samples"),
+        max_samples=max_samples,
         overlays=int(eval_cfg.get("overlays", 8)),
         sheet=int(eval_cfg.get("sheet", 4)),
         bop_dataset=str(eval_cfg.get("bop_dataset", "sim")),
@@ -235,7 +259,13 @@ def evaluate_net(
         progress=progress,
         total=len(loader) if hasattr(loader, "__len__") else None,
     )
-    info = {"split": split, "num_rois": result.num_rois, "primary": str(pnp_cfg["primary"]), **plain(dict(meta or {}))}
+    evaluated = {
+        "dataset": facts["dataset"],
+        "objects": ", ".join(o["name"] for o in facts["objects"]),
+        "fingerprint": facts["fingerprint"],
+        "fingerprint_vs_training": facts["fingerprint_vs_training"],
+    }
+    info = {"split": split, "num_rois": result.num_rois, "primary": str(pnp_cfg["primary"]), **evaluated, **plain(dict(meta or {}))}
     report, files = write_report(out_dir, result, info)
     return EvalOutcome(result, report, primary_score(report, str(pnp_cfg["primary"])), {**result.files, **files})
 
@@ -245,29 +275,45 @@ def _override_key(override: str) -> str:
     return override.lstrip("+~").split("=", 1)[0]
 
 
-def data_config_from_run(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
+def data_config_from_run(
+    cfg: DictConfig, overrides: Sequence[str], checkpoint: Mapping[str, Any] | None = None
+) -> DictConfig:
     """The data config an evaluation of ``cfg.ckpt`` should use, given the command-line overrides.
 
-    The training run's data (``config.yaml`` that ``pppkit-train`` writes in the run directory,
-    the parent of ``checkpoints/``) with the ``data.*`` overrides applied on top; the composed
-    ``cfg.data`` when ``data=...`` chose a data config, when ``cfg.data_from_run`` is false, or
-    (with a warning naming the file) when the run has no ``config.yaml``.
+    The training data with the ``data.*`` overrides applied on top: the data config stored in the
+    checkpoint (``hyper_parameters["data"]["config"]``, root absolute), or for a checkpoint
+    written before checkpoints carried it, the run's ``config.yaml`` (the parent of
+    ``checkpoints/``). The composed ``cfg.data`` when ``data=...`` chose a data config or
+    ``cfg.data_from_run`` is false.
+
+    Args:
+        cfg: a composed ``eval.yaml``.
+        overrides: the command-line overrides.
+        checkpoint: the loaded checkpoint (default: read ``cfg.ckpt``).
+
+    Raises:
+        ValueError: neither the checkpoint nor its run folder says what it was trained on (choose
+            the data with ``data=...``).
     """
     keys = [_override_key(o) for o in overrides if not o.startswith("~")]
     if not cfg.get("data_from_run", True) or "data" in keys:
         return cfg.data
+    ckpt = load_checkpoint(cfg.ckpt) if checkpoint is None else checkpoint
+    record = ckpt.get("hyper_parameters", {}).get("data") or {}
     path = Path(str(cfg.ckpt)).resolve().parent.parent / "config.yaml"
-    if not path.is_file():
-        warnings.warn(
-            f"{path}: no training config next to the checkpoint; evaluating on the composed data "
-            f"config (data.name={cfg.data.get('name')}). Pass data=... to choose one.",
-            stacklevel=2,
+    if record.get("config") is not None:
+        data = OmegaConf.create(record["config"])
+    elif path.is_file():
+        run_cfg = OmegaConf.load(path)
+        if "data" not in run_cfg:
+            raise ValueError(f"{path}: no 'data' section (not a pppkit-train config?)")
+        data = run_cfg.data
+    else:
+        raise ValueError(
+            f"{cfg.ckpt}: the checkpoint does not record its training data (written by an older pppkit) and "
+            f"there is no training config next to it ({path}). Choose the data to evaluate on: data=... "
+            "(e.g. data=layout data.root=/path/to/data data.objects=[...]) or data_from_run=false with data.* overrides."
         )
-        return cfg.data
-    run_cfg = OmegaConf.load(path)
-    if "data" not in run_cfg:
-        raise ValueError(f"{path}: no 'data' section (not a pppkit-train config?)")
-    data = run_cfg.data
     for key in keys:
         if key.startswith("data."):
             OmegaConf.update(data, key[len("data.") :], OmegaConf.select(cfg, key), force_add=True)
@@ -280,21 +326,27 @@ def run_eval(
     """Evaluate ``cfg.ckpt`` on the test split of ``cfg.data`` (sizes from the checkpoint).
 
     ``overrides`` (the command line, as ``pppkit-eval`` passes them) switch the data config to the
-    training run's (:func:`data_config_from_run`); without them ``cfg.data`` is used as composed.
+    training data the checkpoint records (:func:`data_config_from_run`); without them ``cfg.data``
+    is used as composed. A dataset rendered with other settings than that config asks for is
+    refused (:func:`~pppkit.lit.data.ensure_dataset`), and so is data of objects the model does
+    not know (:func:`evaluate_net`).
     """
+    ckpt = load_checkpoint(cfg.ckpt)
     if overrides is not None:
         cfg = cfg.copy()
         with open_dict(cfg):
-            cfg.data = data_config_from_run(cfg, overrides)
+            cfg.data = data_config_from_run(cfg, overrides, ckpt)
     torch.manual_seed(cfg.seed)
-    ckpt = load_checkpoint(cfg.ckpt)
     net = net_from_checkpoint(ckpt)
     hp = ckpt["hyper_parameters"]
     if datamodule is None:
         ensure_dataset(cfg.data)
         datamodule = build_datamodule(cfg.data, hp["model"]["in_size"], hp["model"]["out_size"], cfg.seed)
     meta = {"checkpoint": str(cfg.ckpt), "global_step": int(ckpt.get("global_step", -1)), "epoch": int(ckpt.get("epoch", -1))}
-    return evaluate_net(net, datamodule, cfg.eval, cfg.pnp, run_dir, objects=hp.get("objects", []), meta=meta, device=cfg.device)
+    return evaluate_net(
+        net, datamodule, cfg.eval, cfg.pnp, run_dir, objects=hp.get("objects", []), meta=meta, device=cfg.device,
+        trained_on=hp.get("data"),
+    )
 
 
 def run_render(cfg: DictConfig) -> Path:

@@ -138,9 +138,8 @@ def test_eval_takes_the_training_runs_data_and_overrides(trained, tmp_path):
     (tmp_path / "checkpoints").mkdir()
     moved = tmp_path / "checkpoints" / "best.ckpt"
     moved.write_bytes(out.best_ckpt.read_bytes())
-    lone = compose("eval", [f"ckpt={moved}"])
-    with pytest.warns(UserWarning, match="config.yaml"):
-        assert data_config_from_run(lone, [f"ckpt={moved}"]).name == "sim"
+    lone = compose("eval", [f"ckpt={moved}"])  # no config.yaml beside it: the checkpoint says what it was trained on
+    assert data_config_from_run(lone, [f"ckpt={moved}"]) == data_config_from_run(cfg, [ckpt])
 
 
 def test_eval_command_line_on_a_run_needs_no_data_overrides(trained, tmp_path):
