@@ -132,8 +132,20 @@ def test_gt_roi_and_roi_intrinsics(small_dataset):
     uv = p[:2] / p[2]
     expected = (s["site"][:2].double() + 0.5) * 64 - 0.5
     assert torch.allclose(uv, expected, atol=1e-3)
-    # NOCS targets back-project onto the visible surface: mask pixels have NOCS inside the unit cube
-    assert s["mask"].sum() > 5
+    # NOCS targets are the visible surface: each mask pixel's NOCS, taken to the model frame
+    # ((nocs - 0.5) * extents), posed with (R, t) and projected with the full-image K, lands on
+    # that pixel's centre in the image (the output grid of the ROI)
+    from pppkit.geometry import roi_pixel_grid
+
+    for i in range(len(ds)):
+        s = ds[i]
+        m = s["mask"][0].bool()
+        assert m.sum() > 20
+        model = (s["nocs"][:, m].T.double() - 0.5) * s["extents"].double()
+        uvw = (model @ s["R"].double().T + s["t"].double()) @ s["K"].double().T
+        pixel = roi_pixel_grid(s["roi_center"][None], s["roi_size"][None], 16)[0][:, m].T.double()
+        err = (uvw[:, :2] / uvw[:, 2:] - pixel).norm(dim=1) / (float(s["roi_size"]) / 16)  # output pixels
+        assert err.median() < 0.02 and err.max() < 0.5, (i, float(err.median()), float(err.max()))
 
 
 def test_simulated_dataset_and_determinism():

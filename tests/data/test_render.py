@@ -271,10 +271,10 @@ def test_diffuse_priors_match_where_diffuse_dominates(sphere_path, seed):
     assert dom.sum() > 200
     err = pr.err_d()
     assert np.median(err[dom]) < 12.0
-    # where the specular polarisation dominates, n_d is clearly worse (mixed polarisation)
-    spec = f.mask_visib & (pol_s > 3 * pol_d) & (pr.zenith > 30)
-    if spec.sum() > 50:
-        assert np.median(err[spec]) > np.median(err[dom])
+    # where the specular polarisation is the stronger part, n_d is clearly worse (mixed polarisation)
+    spec = f.mask_visib & (pol_s > pol_d) & (pr.zenith > 30)
+    assert spec.sum() > 30  # (35 and 46 pixels for these seeds)
+    assert np.median(err[spec]) > 2 * np.median(err[dom])
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -329,6 +329,17 @@ def test_raw_mosaic_output():
     f = render_frame("cup", seed=0, camera=cam, config=SceneConfig(mosaic="rgb"))
     assert f.raw.shape == (128, 152) and f.raw.dtype == np.float32
     assert np.allclose(np.round(f.raw * 255) / 255, f.raw)
+    # the layout, written out independently: 2x2 polariser blocks [[90, 45], [135, 0]] (degrees), the
+    # blocks in RGGB order inside a 4x4 cell; each raw pixel is exactly that (angle, colour) sample
+    angle_of = {(0, 0): 90, (0, 1): 45, (1, 0): 135, (1, 1): 0}
+    colour_of = {(0, 0): "R", (0, 1): "G", (1, 0): "G", (1, 1): "B"}
+    reference = np.empty_like(f.raw)
+    for y in range(128):
+        for x in range(152):
+            a = (0, 45, 90, 135).index(angle_of[y % 2, x % 2])
+            c = "RGB".index(colour_of[(y // 2) % 2, (x // 2) % 2])
+            reference[y, x] = f.quad[a, c, y, x]
+    np.testing.assert_array_equal(f.raw, reference)
     # each raw pixel is one (angle, colour) sample of the quadruplet; demosaicing gives it back roughly
     raw8 = torch.from_numpy(np.round(f.raw * 255).astype(np.uint8))[None, None]
     back = demosaic(raw8, "rgb")[0].numpy() / 255.0

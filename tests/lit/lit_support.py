@@ -8,7 +8,9 @@ name (conftest puts this folder on ``sys.path``) so that ``ddp_spawn`` children 
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import lightning as L
 import torch
@@ -152,3 +154,25 @@ class BoxDataModule(L.LightningDataModule):
 
     def object_info(self) -> list[dict]:
         return [{"obj_id": 1, "name": "box", "eta": 1.5, "extents": list(EXTENTS), "diameter": math.dist((0, 0, 0), EXTENTS), "symmetric": False}]
+
+
+class EpochRecorder(L.LightningModule):
+    """Linear probe that writes, per rank, ``[epoch, im_id, ROI centre]`` of every training sample to
+    ``out_dir/rank<r>.json`` (ddp_spawn children cannot hand their state back to the parent)."""
+
+    def __init__(self, out_dir: str) -> None:
+        super().__init__()
+        self.out_dir = out_dir
+        self.w = torch.nn.Parameter(torch.zeros(1))
+        self.seen: list[list] = []
+
+    def training_step(self, batch, _):
+        for im_id, center in zip(batch["im_id"].tolist(), batch["roi_center"].tolist()):
+            self.seen.append([self.current_epoch, im_id, center])
+        return (self.w - batch["quad"].mean()) ** 2
+
+    def on_train_end(self) -> None:
+        Path(self.out_dir, f"rank{self.global_rank}.json").write_text(json.dumps(self.seen))
+
+    def configure_optimizers(self):
+        return torch.optim.SGD(self.parameters(), lr=0.1)

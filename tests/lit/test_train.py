@@ -79,6 +79,7 @@ def _train_cfg(epochs: int, resume: str | None = None):
     return compose("train", overrides)
 
 
+@pytest.mark.slow  # two fits of the tiny model: over 30 s on 2 cores
 def test_resume_continues_at_the_same_step_with_the_same_state(tmp_path):
     dm = lambda: BoxDataModule(train=8, val=4, test=4)  # noqa: E731  2 steps per epoch
     first = run_train(_train_cfg(2), tmp_path / "first", datamodule=dm())

@@ -84,9 +84,12 @@ def test_against_loop_reference_and_chunking(monkeypatch):
     args = (R_e, t_e, R_g, T, pts, R_s[None], t_s[None])
     ref_s = _loop_reference(*args)
     ref_p = _loop_reference(*args, K=K)
-    assert torch.isclose(mssd(*args), ref_s) and torch.isclose(mspd(*args, K), ref_p)
-    monkeypatch.setattr(bop, "_CHUNK_ELEMENTS", 100)
-    assert torch.equal(mssd(*args), mssd(*args)) and torch.isclose(mssd(*args), ref_s) and torch.isclose(mspd(*args, K), ref_p)
+    whole_s, whole_p = mssd(*args), mspd(*args, K)
+    assert torch.isclose(whole_s, ref_s, rtol=1e-12) and torch.isclose(whole_p, ref_p, rtol=1e-12)
+    monkeypatch.setattr(bop, "_CHUNK_ELEMENTS", 100)  # many chunks over the symmetries and points
+    chunked_s, chunked_p = mssd(*args), mspd(*args, K)
+    assert torch.isclose(chunked_s, ref_s, rtol=1e-12) and torch.isclose(chunked_p, ref_p, rtol=1e-12)
+    assert torch.isclose(chunked_s, whole_s, rtol=1e-12) and torch.isclose(chunked_p, whole_p, rtol=1e-12)
 
 
 def test_padded_batch_equals_individual():

@@ -96,8 +96,9 @@ def run_overfit(variant: str, steps: int, batches: int, B: int = 4, lr: float = 
     return {"loss0": loss0, "loss1": loss1, "rot0": rot0, "rot1": rot1, "site0": site0, "site1": site1}
 
 
+@pytest.mark.slow  # 140 steps of the full model: over 30 s on 2 cores
 def test_overfit_full_model():
-    # one fixed batch of 4 ROIs keeps the default run short; the slow tests below use two batches
+    # one fixed batch of 4 ROIs; the tests below use two batches
     r = run_overfit("full", steps=140, batches=1)
     assert math.isfinite(r["loss1"])
     assert r["loss1"] <= 0.1 * r["loss0"], r
@@ -106,6 +107,7 @@ def test_overfit_full_model():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # 300 steps of each variant: minutes, above the 300 s default
 @pytest.mark.parametrize("variant", ["full", "rgb", "polar_rgb", "polar_rgb_normals"])
 def test_overfit_two_batches_every_variant(variant):
     r = run_overfit(variant, steps=300, batches=2)

@@ -155,6 +155,7 @@ def test_short_fit_beats_untrained_head():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # minutes by design: above the 300 s default
 def test_longer_fit_32px_wider_rotations():
     """The reduced-configuration map size (32x32) and rotations within 90 deg (a few minutes on CPU)."""
     untrained, identity, trained = short_fit(32, 32, 8, (256,), samples=3000, epochs=25, max_angle=90.0)
