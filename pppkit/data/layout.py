@@ -19,8 +19,8 @@ root/
 
 Every file of a frame is written to a temporary name and renamed (atomic), the record last, so
 an interrupted run (even a killed one) leaves no half-written frame and a re-run renders only what
-is missing (deleting the temporary files a killed run left): the result is byte-identical to an
-uninterrupted render.
+is missing: it writes a killed frame's temporary names again and renames them, so the result is
+byte-identical to an uninterrupted render.
 """
 
 from __future__ import annotations
@@ -534,18 +534,6 @@ def _write_models(root: Path, objects: list[ObjectModel]) -> None:
     os.replace(tmp, models / "models_info.json")
 
 
-def _remove_temporaries(root: Path, objects: Sequence[ObjectModel]) -> None:
-    """Delete the temporary files (``.<name>.tmp*``) a killed render left in ``root``: their renames never happened."""
-    folders = [root, root / "models"]
-    for folder in (root / obj.name for obj in objects):
-        if folder.is_dir():
-            folders += [folder, *(p for p in folder.iterdir() if p.is_dir())]
-    for folder in folders:
-        for path in folder.glob(".*.tmp*"):
-            if path.is_file():
-                path.unlink()
-
-
 def _rendered_parts(root: Path) -> list[Path]:
     """What a render wrote into ``root``: fingerprint, split, models/ and the object folders (those with ``.frames/``)."""
     if not root.is_dir():
@@ -678,7 +666,6 @@ def write_dataset(
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
     _claim_root(root, render_fingerprint(objs, camera, config, seed, split, val_fraction, write_depth), overwrite)
-    _remove_temporaries(root, objs)
     _write_models(root, objs)
     todo, skipped = [], 0
     for k, obj in enumerate(objs):

@@ -334,16 +334,3 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
     everything.setup("test")
     assert len(everything.datasets["test"]) == len(split["test"]["cup"])
 
-
-def test_a_rerun_deletes_what_a_killed_run_left_under_temporary_names(tmp_path):
-    small = DEFAULT_CAMERA.scaled(0.1)
-    write_dataset(tmp_path, ["can"], num_frames=2, camera=small, progress=False)
-    # a killed run of more frames: its renames never happened (frame 7 is not asked for again)
-    stale = [tmp_path / "can" / "pol" / ".000007_0.png.tmp.png", tmp_path / "can" / ".frames" / ".000007.json.tmp",
-             tmp_path / "models" / ".obj_000003.tmp.ply", tmp_path / ".split.json.tmp"]
-    for path in stale:
-        path.write_bytes(b"partial")
-    keep = tmp_path / "can" / "notes.tmp.txt"  # not a temporary of pppkit's (no leading dot)
-    keep.write_text("mine")
-    write_dataset(tmp_path, ["can"], num_frames=2, camera=small, progress=False)
-    assert not [p for p in stale if p.exists()] and keep.read_text() == "mine"
