@@ -333,3 +333,4 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
     everything = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
     everything.setup("test")
     assert len(everything.datasets["test"]) == len(split["test"]["cup"])
+
