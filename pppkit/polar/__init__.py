@@ -19,6 +19,7 @@ from .normals import (
     view_directions,
 )
 from .priors import COMPILE_MIN_PIXELS, REC709_WEIGHTS, PolarPriors, PolarPriorsResult
+from .refractive import RefractiveIndexFit, estimate_refractive_index
 from .stokes import (
     DEFAULT_ANGLES,
     aolp,
@@ -37,6 +38,7 @@ __all__ = [
     "REC709_WEIGHTS",
     "PolarPriors",
     "PolarPriorsResult",
+    "RefractiveIndexFit",
     "aolp",
     "brewster_angle",
     "demosaic",
@@ -45,6 +47,7 @@ __all__ = [
     "dolp_diffuse_max",
     "dolp_specular",
     "dolp_specular_complex",
+    "estimate_refractive_index",
     "intensities_from_stokes",
     "mirror_angles",
     "mosaic",

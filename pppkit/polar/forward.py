@@ -29,6 +29,24 @@ def _check_image(x: Tensor, b: int, h: int, w: int, name: str, channels: int | N
         raise ValueError(f"{name} must be ({b}, {c}, {h}, {w}), got {tuple(x.shape)}")
 
 
+def _ray_frame_angles(normals: Tensor, view_dirs: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """``(cos θ, sin²θ, cos 2α, sin 2α)``, each (B, 1, H, W), of (B, 3, H, W) normals in each pixel's ray frame.
+
+    Normals are normalised; back-facing ones count as grazing (cos θ = 0); zero normals give
+    θ = 90°, α = 0 (shapes checked by the callers).
+    """
+    if view_dirs is None:
+        nx, ny, nz = normals[:, 0:1], normals[:, 1:2], normals[:, 2:3]  # (B, 1, H, W) like eta maps
+    else:
+        nx, ny, nz = (x.unsqueeze(1) for x in _rotate_components(view_dirs, normals, inverse=True))
+    hxy2 = nx * nx + ny * ny
+    norm = safe_sqrt(hxy2 + nz * nz)
+    c = torch.clamp(safe_div(-nz, norm), 0.0, 1.0)
+    cos2a = safe_div(nx * nx - ny * ny, hxy2)
+    sin2a = safe_div(2.0 * nx * ny, hxy2)
+    return c, 1.0 - c * c, cos2a, sin2a
+
+
 def polarisation_stokes(
     normals: Tensor,
     view_dirs: Tensor | None,
@@ -72,17 +90,9 @@ def polarisation_stokes(
     b, _, h, w = normals.shape
     _check_image(diffuse, b, h, w, "diffuse")
     _check_image(specular, b, h, w, "specular", channels=diffuse.shape[1])
-    if view_dirs is None:
-        nx, ny, nz = normals[:, 0:1], normals[:, 1:2], normals[:, 2:3]  # (B, 1, H, W) like eta maps
-    else:
+    if view_dirs is not None:
         _check_dirs(view_dirs, tuple(normals.shape))
-        nx, ny, nz = (x.unsqueeze(1) for x in _rotate_components(view_dirs, normals, inverse=True))
-    hxy2 = nx * nx + ny * ny
-    norm = safe_sqrt(hxy2 + nz * nz)
-    c = torch.clamp(safe_div(-nz, norm), 0.0, 1.0)
-    s2 = 1.0 - c * c
-    cos2a = safe_div(nx * nx - ny * ny, hxy2)
-    sin2a = safe_div(2.0 * nx * ny, hxy2)
+    c, s2, cos2a, sin2a = _ray_frame_angles(normals, view_dirs)
     eta_map = as_eta(eta, c)
     if diffuse_dolp is None:
         rho_d = _dolp_diffuse_sc(s2, c, eta_map)

@@ -1,0 +1,239 @@
+"""Refractive index from measured DOLP and known normals: a robust, batched, differentiable fit.
+
+Each pixel with a known normal has a zenith θ (from its viewing ray); the Fresnel DOLP model of
+fresnel.py predicts its DOLP ``ρ(θ, η)``. The fit minimises the Huber loss of the DOLP residuals
+over η in a bounded range: a grid over the range finds the global minimum (the loss need not be
+convex in η), Newton steps on exact autograd derivatives polish it inside the grid cell, and one
+more Newton step with the graph kept makes the result differentiable (at the minimum it changes
+the value by nothing and gives the implicit-function-theorem gradient ``−(∂g/∂x) / (∂g/∂η)`` of the
+loss gradient ``g``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Literal, NamedTuple
+
+import torch
+from torch import Tensor
+
+from ._math import tracks_grad
+from .forward import _ray_frame_angles
+from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc
+from .normals import _as_map, _check_dirs
+
+__all__ = ["RefractiveIndexFit", "estimate_refractive_index"]
+
+_MODELS = {"diffuse": _dolp_diffuse_sc, "specular": _dolp_specular_sc}
+_GRID_CHUNK_ELEMENTS = 1 << 22  # pixels × grid values evaluated at once (bounds the memory)
+
+
+class RefractiveIndexFit(NamedTuple):
+    """Result of estimate_refractive_index, one entry per group (image, or object over images).
+
+    Attributes:
+        eta: (G,) fitted refractive index; NaN where ``determined`` is False.
+        residual: (G,) root-mean-square DOLP residual over the informative pixels at the fit
+            (NaN without informative pixels).
+        std: (G,) standard error of η (Huber M-estimator sandwich: ``Σψ(r)²J² / (Σψ'(r)J²)²``
+            with ``J = ∂ρ/∂η``); inf where the data carry no information.
+        num_informative: (G,) int64 number of pixels that entered the fit.
+        determined: (G,) bool: at least ``min_pixels`` informative pixels, ``std <= max_std`` and
+            the fit strictly inside ``eta_range``.
+    """
+
+    eta: Tensor
+    residual: Tensor
+    std: Tensor
+    num_informative: Tensor
+    determined: Tensor
+
+
+def _huber(r: Tensor, delta: float) -> Tensor:
+    """Huber loss, twice differentiable by autograd away from ``|r| = delta``."""
+    a = r.abs()
+    return torch.where(a <= delta, 0.5 * r * r, delta * (a - 0.5 * delta))
+
+
+def _group_sum(x: Tensor, gid: Tensor, num_groups: int) -> Tensor:
+    """Sum of ``x`` (N, ...) per group index ``gid`` (N,) → (G, ...) (differentiable)."""
+    return x.new_zeros((num_groups, *x.shape[1:])).index_add(0, gid, x)
+
+
+def _check_mask(x: Tensor, shape: tuple[int, ...], name: str) -> Tensor:
+    if not isinstance(x, Tensor) or x.dtype != torch.bool:
+        raise TypeError(f"{name} must be a bool Tensor, got {x.dtype if isinstance(x, Tensor) else type(x).__name__}")
+    m = x[:, 0] if x.ndim == 4 and x.shape[1] == 1 else x
+    if tuple(m.shape) != shape:
+        raise ValueError(f"{name} must be {shape} or (B, 1, H, W), got {tuple(x.shape)}")
+    return m
+
+
+def _check_groups(groups: Tensor | None, batch: int) -> tuple[Tensor, int]:
+    if groups is None:
+        return torch.arange(batch), batch
+    if not isinstance(groups, Tensor) or groups.dtype not in (torch.int32, torch.int64):
+        raise TypeError("groups must be an int64 Tensor")
+    if groups.shape != (batch,):
+        raise ValueError(f"groups must be ({batch},), got {tuple(groups.shape)}")
+    if batch and bool((groups < 0).any()):
+        raise ValueError("groups must be >= 0")
+    return groups.long(), int(groups.max()) + 1 if batch else 0
+
+
+def estimate_refractive_index(
+    dolp: Tensor,
+    normals: Tensor,
+    view_dirs: Tensor | None = None,
+    mask: Tensor | None = None,
+    kind: Literal["diffuse", "specular"] = "diffuse",
+    *,
+    aolp: Tensor | None = None,
+    groups: Tensor | None = None,
+    eta_range: tuple[float, float] = (1.0, 3.0),
+    grid_size: int = 201,
+    newton_steps: int = 6,
+    delta: float = 0.02,
+    min_zenith: float = math.radians(20.0),
+    max_zenith: float = math.radians(85.0),
+    min_pixels: int = 20,
+    max_std: float = 0.1,
+) -> RefractiveIndexFit:
+    """Fit the refractive index η to measured DOLP given the surface normals (robust, batched, differentiable).
+
+    The zenith of each pixel is the angle between its normal and its viewing ray; the fit
+    minimises ``Σ huber(ρ_measured − ρ_model(θ, η), delta)`` over η in ``eta_range`` with the
+    diffuse (dolp_diffuse) or specular (dolp_specular) Fresnel model. With ``aolp`` the measured
+    value is the DOLP projected on the normal's azimuth, ``ρ cos 2(φ − α)`` (diffuse) or
+    ``−ρ cos 2(φ − α)`` (specular): it is unbiased by noise (DOLP itself is a magnitude, biased
+    upward where the polarisation is weak) and negative where the other reflection dominates, so
+    those pixels fall into the Huber tails. Pixels enter the fit when in ``mask``, finite and of
+    zenith in [min_zenith, max_zenith] (near-fronto-parallel pixels carry almost no information on
+    η; grazing ones have unreliable normals). Gradients flow to ``dolp``, ``aolp``, ``normals``
+    and ``view_dirs`` (implicit function theorem).
+
+    Args:
+        dolp: (B, H, W) or (B, 1, H, W) measured DOLP.
+        normals: (B, 3, H, W) camera-frame normals (normalised here; zero = background).
+        view_dirs: (B, 3, H, W) unit viewing rays (view_directions); None = orthographic.
+        mask: (B, H, W) or (B, 1, H, W) bool pixels of the object; None = non-zero normals.
+        kind: ``"diffuse"`` or ``"specular"`` reflection model.
+        aolp: (B, H, W) or (B, 1, H, W) measured AOLP (radians), optional (recommended).
+        groups: (B,) int64 group of each image: images of one group share one η (an object seen
+            in several images); None = one η per image.
+        eta_range: (low, high) search range, 1 <= low < high.
+        grid_size: number of grid values over the range (>= 2).
+        newton_steps: Newton steps after the grid search.
+        delta: Huber threshold on the DOLP residual (about the DOLP noise level).
+        min_zenith: smallest zenith (radians) of an informative pixel.
+        max_zenith: largest zenith (radians, < π/2).
+        min_pixels: fewest informative pixels for a determined fit.
+        max_std: largest standard error of a determined fit.
+
+    Returns:
+        RefractiveIndexFit with (G,) fields, G = B without ``groups``, else ``groups.max() + 1``.
+
+    Example:
+        >>> from pppkit.polar import dolp_diffuse, sphere_normals
+        >>> n, _, m = sphere_normals(64, 64, dtype=torch.float64)
+        >>> rho = dolp_diffuse(torch.acos((-n[:, 2]).clamp(0, 1)), 1.5)
+        >>> fit = estimate_refractive_index(rho, n, None, m)
+        >>> round(float(fit.eta), 6), bool(fit.determined)
+        (1.5, True)
+    """
+    if kind not in _MODELS:
+        raise ValueError(f"kind must be 'diffuse' or 'specular', got {kind!r}")
+    if not isinstance(normals, Tensor) or not normals.is_floating_point():
+        raise TypeError("normals must be a floating-point Tensor")
+    if normals.ndim != 4 or normals.shape[1] != 3:
+        raise ValueError(f"normals must be (B, 3, H, W), got {tuple(normals.shape)}")
+    b, _, h, w = normals.shape
+    rho = _as_map(dolp, "dolp")
+    if tuple(rho.shape) != (b, h, w):
+        raise ValueError(f"dolp must be ({b}, {h}, {w}) or ({b}, 1, {h}, {w}), got {tuple(dolp.shape)}")
+    if view_dirs is not None:
+        _check_dirs(view_dirs, (b, 3, h, w))
+    lo, hi = (float(e) for e in eta_range)
+    if not 1.0 <= lo < hi:
+        raise ValueError(f"eta_range must be (low, high) with 1 <= low < high, got {eta_range}")
+    if int(grid_size) < 2 or int(newton_steps) < 0:
+        raise ValueError(f"grid_size must be >= 2 and newton_steps >= 0, got {grid_size}, {newton_steps}")
+    if not delta > 0:
+        raise ValueError(f"delta must be > 0, got {delta}")
+    if not 0.0 <= min_zenith < max_zenith < math.pi / 2:
+        raise ValueError(f"need 0 <= min_zenith < max_zenith < pi/2, got {min_zenith}, {max_zenith}")
+    gids, num_groups = _check_groups(groups, b)
+    model = _MODELS[kind]
+
+    c, s2, cos2a, sin2a = (x[:, 0] for x in _ray_frame_angles(normals, view_dirs))
+    if aolp is not None:
+        phi = _as_map(aolp, "aolp")
+        if phi.shape != rho.shape:
+            raise ValueError(f"aolp {tuple(aolp.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
+        sign = 1.0 if kind == "diffuse" else -1.0  # specular AOLP is α − π/2
+        rho = sign * rho * (torch.cos(2.0 * phi) * cos2a + torch.sin(2.0 * phi) * sin2a)
+    keep = _check_mask(mask, (b, h, w), "mask") if mask is not None else normals.detach().abs().sum(1) > 0
+    cd = c.detach()
+    keep = keep & torch.isfinite(rho.detach()) & torch.isfinite(cd)
+    keep = keep & (cd <= math.cos(min_zenith)) & (cd >= math.cos(max_zenith))
+    gid = gids.to(keep.device)[keep.nonzero()[:, 0]]
+    rho_p, s2_p, c_p = rho[keep], s2[keep], c[keep]
+    count = torch.bincount(gid, minlength=num_groups)
+
+    def loss(eta: Tensor, rho_p: Tensor, s2_p: Tensor, c_p: Tensor) -> Tensor:  # eta (G,) -> (G,)
+        return _group_sum(_huber(rho_p - model(s2_p, c_p, eta[gid]), delta), gid, num_groups)
+
+    # grid search for the global minimum, then safeguarded Newton inside the grid cell
+    rd, sd, cdp = rho_p.detach(), s2_p.detach(), c_p.detach()
+    with torch.no_grad():
+        grid = torch.linspace(lo, hi, int(grid_size), dtype=rd.dtype, device=rd.device)
+        chunk = max(1, _GRID_CHUNK_ELEMENTS // max(rd.numel(), 1))
+        table = torch.cat(
+            [
+                _group_sum(_huber(rd[:, None] - model(sd[:, None], cdp[:, None], g[None]), delta), gid, num_groups)
+                for g in grid.split(chunk)
+            ],
+            dim=1,
+        )  # (G, grid_size)
+        eta = grid[table.argmin(1)]
+        step = (hi - lo) / (int(grid_size) - 1)
+        low, high = (eta - step).clamp(min=lo), (eta + step).clamp(max=hi)
+    for _ in range(int(newton_steps)):
+        eta = _newton_step(eta, lambda e: loss(e, rd, sd, cdp), keep_graph=False)
+        eta = torch.minimum(torch.maximum(eta, low), high).detach()
+    inside = (eta > lo) & (eta < hi)
+    if tracks_grad(rho_p, s2_p, c_p):  # one more step with the graph: the IFT gradient
+        eta = torch.where(inside, _newton_step(eta, lambda e: loss(e, rho_p, s2_p, c_p), keep_graph=True), eta)
+
+    with torch.enable_grad():  # per-pixel sensitivity J = ∂ρ/∂η at the fit
+        e_pix = eta.detach()[gid].requires_grad_(True)
+        pred = model(sd, cdp, e_pix)
+        (jac,) = torch.autograd.grad(pred.sum(), e_pix) if pred.numel() else (torch.zeros_like(e_pix),)
+    r = rd - pred.detach()
+    psi = r.clamp(-delta, delta)
+    info = _group_sum((r.abs() <= delta).to(r.dtype) * jac * jac, gid, num_groups)
+    spread = _group_sum(psi * psi * jac * jac, gid, num_groups)
+    std = torch.where(info > 0, spread.sqrt() / info, torch.full_like(info, math.inf))
+    residual = (_group_sum(r * r, gid, num_groups) / count).sqrt()
+    determined = (count >= int(min_pixels)) & (std <= max_std) & inside
+    eta = torch.where(determined, eta, torch.full_like(eta, math.nan))
+    return RefractiveIndexFit(eta, residual, std, count, determined)
+
+
+def _newton_step(eta: Tensor, loss: Callable[[Tensor], Tensor], keep_graph: bool) -> Tensor:
+    """``η − g/H`` with g, H the first and second derivatives of the separable (G,) loss (exact,
+    by autograd); a step along −g of the grid-cell scale where H <= 0."""
+    with torch.enable_grad():
+        e = eta.detach().requires_grad_(True)
+        total = loss(e).sum()
+        if not total.requires_grad:  # no pixels at all
+            return eta
+        (g,) = torch.autograd.grad(total, e, create_graph=True)
+        if not g.requires_grad:  # the loss is constant in η (no pixels)
+            return eta
+        (hess,) = torch.autograd.grad(g.sum(), e, create_graph=keep_graph)
+    if not keep_graph:
+        g, hess = g.detach(), hess.detach()
+    ok = hess > 0
+    return e.detach() - torch.where(ok, g / torch.where(ok, hess, 1.0), torch.sign(g) * 1e-3)
