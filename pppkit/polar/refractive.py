@@ -34,13 +34,13 @@ class RefractiveIndexFit(NamedTuple):
 
     Attributes:
         eta: (G,) fitted refractive index; NaN where ``determined`` is False.
-        residual: (G,) root-mean-square DOLP residual over the informative pixels at the fit
-            (NaN without informative pixels).
+        residual: (G,) median absolute DOLP residual over the informative pixels at the fit
+            (NaN without informative pixels): how well the model explains the data.
         std: (G,) standard error of η (Huber M-estimator sandwich: ``Σψ(r)²J² / (Σψ'(r)J²)²``
             with ``J = ∂ρ/∂η``); inf where the data carry no information.
         num_informative: (G,) int64 number of pixels that entered the fit.
-        determined: (G,) bool: at least ``min_pixels`` informative pixels, ``std <= max_std`` and
-            the fit strictly inside ``eta_range``.
+        determined: (G,) bool: at least ``min_pixels`` informative pixels, ``std <= max_std``,
+            ``residual <= max_residual`` and the fit strictly inside ``eta_range``.
     """
 
     eta: Tensor
@@ -59,6 +59,16 @@ def _huber(r: Tensor, delta: float) -> Tensor:
 def _group_sum(x: Tensor, gid: Tensor, num_groups: int) -> Tensor:
     """Sum of ``x`` (N, ...) per group index ``gid`` (N,) → (G, ...) (differentiable)."""
     return x.new_zeros((num_groups, *x.shape[1:])).index_add(0, gid, x)
+
+
+def _group_median(x: Tensor, gid: Tensor, count: Tensor) -> Tensor:
+    """Lower median of ``x`` (N,) per group ``gid`` (N,) with ``count`` (G,) members; NaN for empty groups."""
+    order = torch.argsort(x)
+    order = order[torch.argsort(gid[order], stable=True)]  # by group, ascending within each
+    start = torch.cumsum(count, 0) - count
+    at = (start + (count - 1).clamp(min=0) // 2).clamp(max=max(x.numel() - 1, 0))
+    values = x[order][at] if x.numel() else x.new_zeros(count.shape)
+    return torch.where(count > 0, values, torch.full_like(values, math.nan))
 
 
 def _check_mask(x: Tensor, shape: tuple[int, ...], name: str) -> Tensor:
@@ -92,13 +102,14 @@ def estimate_refractive_index(
     aolp: Tensor | None = None,
     groups: Tensor | None = None,
     eta_range: tuple[float, float] = (1.0, 3.0),
-    grid_size: int = 201,
-    newton_steps: int = 6,
+    grid_size: int = 41,
+    newton_steps: int = 8,
     delta: float = 0.02,
     min_zenith: float = math.radians(20.0),
     max_zenith: float = math.radians(85.0),
     min_pixels: int = 20,
     max_std: float = 0.1,
+    max_residual: float = 0.05,
 ) -> RefractiveIndexFit:
     """Fit the refractive index η to measured DOLP given the surface normals (robust, batched, differentiable).
 
@@ -130,6 +141,8 @@ def estimate_refractive_index(
         max_zenith: largest zenith (radians, < π/2).
         min_pixels: fewest informative pixels for a determined fit.
         max_std: largest standard error of a determined fit.
+        max_residual: largest median absolute DOLP residual of a determined fit (a model that
+            does not describe the data, e.g. a real index for a metal, gives a large one).
 
     Returns:
         RefractiveIndexFit with (G,) fields, G = B without ``groups``, else ``groups.max() + 1``.
@@ -215,8 +228,8 @@ def estimate_refractive_index(
     info = _group_sum((r.abs() <= delta).to(r.dtype) * jac * jac, gid, num_groups)
     spread = _group_sum(psi * psi * jac * jac, gid, num_groups)
     std = torch.where(info > 0, spread.sqrt() / info, torch.full_like(info, math.inf))
-    residual = (_group_sum(r * r, gid, num_groups) / count).sqrt()
-    determined = (count >= int(min_pixels)) & (std <= max_std) & inside
+    residual = _group_median(r.abs(), gid, count)
+    determined = (count >= int(min_pixels)) & (std <= max_std) & (residual <= max_residual) & inside
     eta = torch.where(determined, eta, torch.full_like(eta, math.nan))
     return RefractiveIndexFit(eta, residual, std, count, determined)
 

@@ -191,3 +191,54 @@ def test_bad_inputs_raise_naming_the_argument():
         estimate_refractive_index(rho, n, rays, mask, groups=torch.tensor([0, 1]))
     with pytest.raises(ValueError, match="zenith"):
         estimate_refractive_index(rho, n, rays, mask, max_zenith=math.pi / 2)
+
+
+def test_real_index_does_not_describe_a_metal():
+    """Steel (2.76 + 3.84i) peaks near DOLP 0.57: a real index mimics its slow rise only by moving
+    Brewster's angle toward grazing, so the fit runs to the upper bound of any range."""
+    from pppkit.polar import dolp_specular_complex
+
+    n, rays, mask = _sphere()
+    light = mask.to(torch.float64).expand(1, 3, 64, 64)
+    c = -(n * rays).sum(1, keepdim=True)
+    metal = dolp_specular_complex(torch.acos(c.clamp(0, 1)), 2.76, 3.84) * mask
+    quad = render_polarisation(n, rays, 2.75, torch.zeros_like(light), light, specular_dolp=metal)
+    out = PolarPriors(compile=False)(quad, eta=2.75)
+    fit = estimate_refractive_index(out.dolp, n, rays, mask, "specular", aolp=out.aolp)
+    assert not bool(fit.determined) and float(fit.residual) > 0.05
+    for top in (3.0, 8.0):
+        wide = estimate_refractive_index(
+            out.dolp, n, rays, mask, "specular", aolp=out.aolp, eta_range=(1.0, top), max_residual=math.inf, max_std=math.inf
+        )
+        assert not bool(wide.determined) and int(wide.num_informative) > 1000
+        inner = estimate_refractive_index(
+            out.dolp, n, rays, mask, "specular", aolp=out.aolp, eta_range=(1.0, top - 0.01), max_residual=math.inf, max_std=math.inf
+        )
+        assert float(inner.residual) > float(wide.residual)  # lower still at the top: the bound
+
+
+def test_residual_is_the_median_absolute_residual_per_group():
+    scenes = [_sphere(), _plane()]
+    meas = [_measure(s, 1.5, "diffuse", noise=0.01, seed=i) for i, s in enumerate(scenes)]
+    cat = lambda xs: torch.cat(xs, 0)  # noqa: E731
+    rho, phi = cat([m[0] for m in meas]), cat([m[1] for m in meas])
+    n, rays, mask = (cat([s[k] for s in scenes]) for k in range(3))
+    fit = estimate_refractive_index(rho, n, rays, mask, aolp=phi)
+    from pppkit.polar import dolp_diffuse
+
+    for i in range(2):
+        c = -(n[i] * rays[i]).sum(0)
+        th = torch.acos(c.clamp(0, 1))
+        keep = mask[i, 0] & (th >= math.radians(20)) & (th <= math.radians(85))
+        signed = rho[i, 0] * torch.cos(2 * (phi[i, 0] - torch.atan2(*_ray_azimuth(n[i], rays[i]))))
+        r = (signed - dolp_diffuse(th, float(fit.eta[i])))[keep].abs()
+        assert int(fit.num_informative[i]) == int(keep.sum())
+        torch.testing.assert_close(fit.residual[i], r.median(), atol=1e-9, rtol=0)
+
+
+def _ray_azimuth(n, rays):
+    """(sin α, cos α) of normals (3, H, W) in each pixel's ray frame."""
+    from pppkit.polar import rotate_to_optical_axis
+
+    local = rotate_to_optical_axis(n[None], rays[None])[0]
+    return local[1], local[0]

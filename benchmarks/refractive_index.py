@@ -1,0 +1,188 @@
+"""Benchmark: refractive index recovered from simulated frames, against the η the priors use.
+
+Per zoo object, renders ``--frames`` frames with the simulator (default noise and materials,
+``--scale`` of the paper's camera), measures DOLP/AOLP with PolarPriors and fits η with
+estimate_refractive_index from the ground-truth normals: one fit per object over all its frames
+(``groups``) and the median of the per-frame fits. Dielectrics (cup, teapot, bottle) use the
+diffuse model, metals (can, fork, knife) the specular one. The dielectrics with a diffuse lobe
+(cup, teapot) are rendered a second time with their specular lobe off, which separates the
+estimator's accuracy from the bias of mixed diffuse + specular reflection.
+
+With ``--checkpoint`` (a pppkit-train checkpoint), the frames of the checkpoint's objects are
+rendered as its data were (``--camera-scale``, ``--rotation``, new seeds) and η is fitted
+from the network's predicted normals and mask on its output grid (the ROI quadruplet pooled to it);
+then the poses with the estimated and the true η are compared (ADD(-S) recall at 0.1 d).
+
+Prints ONE JSON line. Usage:
+``python benchmarks/refractive_index.py [--frames 4] [--scale 0.5] [--checkpoint PATH]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import statistics
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from pppkit.data import OBJECT_NAMES, get_object, render_frame
+from pppkit.data.raycast import DEFAULT_CAMERA
+from pppkit.data.simulator import SceneConfig
+from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
+
+KIND = {"diffuse": "diffuse", "transparent": "diffuse", "metal": "specular"}
+
+
+def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
+    """Pooled and per-frame fits from GT normals; ms per frame of the fit and of PolarPriors."""
+    priors = PolarPriors(compile=False)
+    dolps, aolps, normals, rays, masks, t_priors = [], [], [], [], [], []
+    for f in frames:
+        quad = torch.from_numpy(f.quad)[None].double()
+        t0 = time.perf_counter()
+        out = priors(quad, eta=f.eta)
+        t_priors.append(time.perf_counter() - t0)
+        h, w = f.mask_visib.shape
+        dolps.append(out.dolp)
+        aolps.append(out.aolp)
+        normals.append(torch.from_numpy(f.normals)[None].double())
+        rays.append(view_directions(torch.from_numpy(f.K)[None].double(), h, w))
+        masks.append(torch.from_numpy(f.mask_visib)[None])
+    cat = lambda xs: torch.cat(xs, 0)  # noqa: E731
+    args = (cat(dolps), cat(normals), cat(rays), cat(masks), kind)
+    t0 = time.perf_counter()
+    per = estimate_refractive_index(*args, aolp=cat(aolps))
+    t_fit = (time.perf_counter() - t0) / len(frames)
+    pooled = estimate_refractive_index(*args, aolp=cat(aolps), groups=torch.zeros(len(frames), dtype=torch.long))
+    magnitude = estimate_refractive_index(*args, groups=torch.zeros(len(frames), dtype=torch.long))
+    good = per.eta[per.determined].tolist()
+    return {
+        "eta_pooled": _num(pooled.eta[0]),
+        "std_pooled": _num(pooled.std[0]),
+        "residual_pooled": _num(pooled.residual[0]),
+        "determined_pooled": bool(pooled.determined[0]),
+        "eta_median_per_frame": round(statistics.median(good), 4) if good else None,
+        "frames_determined": len(good),
+        "pixels": int(pooled.num_informative[0]),
+        "eta_pooled_dolp_only": _num(magnitude.eta[0]),
+        "fit_ms_per_frame": round(t_fit * 1e3, 1),
+        "priors_ms_per_frame": round(statistics.median(t_priors) * 1e3, 1),
+    }
+
+
+def _num(x: torch.Tensor) -> float | None:
+    v = float(x)
+    return None if math.isnan(v) else round(v, 4) if math.isfinite(v) else None
+
+
+def _delta(fit: dict, eta: float) -> float | None:
+    return None if fit["eta_pooled"] is None else round(fit["eta_pooled"] - eta, 4)
+
+
+def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str) -> dict:
+    """η from the network's normals and the pose accuracy with estimated vs true η, per checkpoint object."""
+    from pppkit.lit.checkpoint import load_checkpoint
+    from pppkit.lit.predictor import Predictor
+    from pppkit.metrics import add, add_s
+
+    ckpt = load_checkpoint(path)
+    camera = DEFAULT_CAMERA.scaled(camera_scale)
+    config = SceneConfig(rotation=rotation)
+    out: dict[str, dict] = {}
+    for info in ckpt["hyper_parameters"]["objects"]:
+        obj = get_object(info["name"])
+        predictor = Predictor(ckpt)
+        rendered = [render_frame(obj, seed=(777, obj.obj_id, i), camera=camera, config=config) for i in range(frames)]
+        rendered = [f for f in rendered if f.px_count_visib > 0]
+        dolps, aolps, normals, rays, masks, poses_true = [], [], [], [], [], []
+        for f in rendered:
+            pred = predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id])
+            batch = predictor.make_batch(torch.from_numpy(f.quad), f.K, [f.bbox_visib], [obj.obj_id])
+            s = predictor.out_size
+            quad = batch["quad"]  # (1, 4, C, in, in): pooled to the output grid (Stokes are linear)
+            pooled = F.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(1, 4, -1, s, s).double()
+            pri = PolarPriors(compile=False)(pooled, eta=obj.eta)
+            from pppkit.geometry import roi_intrinsics
+
+            K_out = roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s).double()
+            dolps.append(pri.dolp)
+            aolps.append(pri.aolp)
+            normals.append(pred.output.normals.double())
+            rays.append(view_directions(K_out, s, s))
+            masks.append(pred.output.mask_logits > 0)
+            poses_true.append(pred.poses["patch"])
+        cat = lambda xs: torch.cat(xs, 0)  # noqa: E731
+        kind = KIND[obj.material.kind]
+        fit = estimate_refractive_index(
+            cat(dolps), cat(normals), cat(rays), cat(masks), kind, aolp=cat(aolps), groups=torch.zeros(len(rendered), dtype=torch.long)
+        )
+        entry = {
+            "frames": len(rendered),
+            "eta_true": obj.eta,
+            "eta_from_pred_normals": _num(fit.eta[0]),
+            "std": _num(fit.std[0]),
+            "pixels": int(fit.num_informative[0]),
+            "determined": bool(fit.determined[0]),
+        }
+        if bool(fit.determined[0]):
+            est = float(fit.eta[0])
+            predictor_est = Predictor(ckpt, objects=[{**info, "eta": est}])
+            recalls = {}
+            for name, pr in (("true_eta", predictor), ("estimated_eta", predictor_est)):
+                hits = []
+                for f in rendered:
+                    p = pr(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"]
+                    pts = torch.from_numpy(obj.points).float()[None]
+                    metric = add_s if obj.symmetric else add
+                    d = metric(p.R, p.t, torch.from_numpy(f.R).float()[None], torch.from_numpy(f.t).float()[None], pts)
+                    hits.append(float(d[0]) < 0.1 * obj.diameter)
+                recalls[name] = round(sum(hits) / len(hits), 4)
+            entry["add_recall_0.1d"] = recalls
+        out[obj.name] = entry
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--frames", type=int, default=4, help="frames per object")
+    parser.add_argument("--scale", type=float, default=0.5, help="camera scale (1 = the paper's 612x512 camera)")
+    parser.add_argument("--objects", nargs="*", default=list(OBJECT_NAMES))
+    parser.add_argument("--checkpoint", default=None, help="pppkit-train checkpoint: also fit from its predicted normals")
+    parser.add_argument("--checkpoint-frames", type=int, default=16)
+    parser.add_argument("--camera-scale", type=float, default=0.5, help="camera scale of the checkpoint's data")
+    parser.add_argument("--rotation", default="upright", help="pose sampling of the checkpoint's data")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    camera = DEFAULT_CAMERA.scaled(args.scale)
+
+    result: dict = {"bench": "refractive_index", "frames": args.frames, "camera_scale": args.scale, "objects": {}}
+    for name in args.objects:
+        obj = get_object(name)
+        kind = KIND[obj.material.kind]
+        frames = [render_frame(obj, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)]
+        entry = {"kind": obj.material.kind, "model": kind, "eta_priors": obj.eta}
+        entry |= _fit_frames(frames, kind)
+        entry["delta_eta"] = _delta(entry, obj.eta)
+        if obj.material.kind == "metal":
+            entry["render_ior"] = [obj.material.render_ior.real, obj.material.render_ior.imag]
+        if obj.material.kind == "diffuse":  # the same frames with the specular lobe off
+            matte = dataclasses.replace(obj, material=dataclasses.replace(obj.material, specular=0.0))
+            fit = _fit_frames([render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)], kind)
+            entry["specular_off"] = {k: fit[k] for k in ("eta_pooled", "std_pooled", "eta_median_per_frame", "eta_pooled_dolp_only")}
+            entry["specular_off"]["delta_eta"] = _delta(fit, obj.eta)
+        result["objects"][name] = entry
+    if args.checkpoint:
+        result["checkpoint"] = args.checkpoint
+        result["from_predicted_normals"] = _checkpoint_part(args.checkpoint, args.checkpoint_frames, args.camera_scale, args.rotation)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
