@@ -33,6 +33,7 @@ import torch.nn.functional as F
 from pppkit.data import OBJECT_NAMES, get_object, render_frame
 from pppkit.data.raycast import DEFAULT_CAMERA
 from pppkit.data.simulator import SceneConfig
+from pppkit.geometry import roi_intrinsics
 from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
 
 KIND = {"diffuse": "diffuse", "transparent": "diffuse", "metal": "specular"}
@@ -88,7 +89,6 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
     """η from the network's normals and the pose accuracy with estimated vs true η, per checkpoint object."""
     from pppkit.lit.checkpoint import load_checkpoint
     from pppkit.lit.predictor import Predictor
-    from pppkit.metrics import add, add_s
 
     ckpt = load_checkpoint(path)
     camera = DEFAULT_CAMERA.scaled(camera_scale)
@@ -107,8 +107,6 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
             quad = batch["quad"]  # (1, 4, C, in, in): pooled to the output grid (Stokes are linear)
             pooled = F.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(1, 4, -1, s, s).double()
             pri = PolarPriors(compile=False)(pooled, eta=obj.eta)
-            from pppkit.geometry import roi_intrinsics
-
             K_out = roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s).double()
             dolps.append(pri.dolp)
             aolps.append(pri.aolp)
@@ -124,27 +122,31 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         entry = {
             "frames": len(rendered),
             "eta_true": obj.eta,
+            "eta_from_gt_normals": _fit_frames(rendered, kind)["eta_pooled"],
             "eta_from_pred_normals": _num(fit.eta[0]),
             "std": _num(fit.std[0]),
             "pixels": int(fit.num_informative[0]),
             "determined": bool(fit.determined[0]),
         }
         if bool(fit.determined[0]):
-            est = float(fit.eta[0])
-            predictor_est = Predictor(ckpt, objects=[{**info, "eta": est}])
-            recalls = {}
-            for name, pr in (("true_eta", predictor), ("estimated_eta", predictor_est)):
-                hits = []
-                for f in rendered:
-                    p = pr(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"]
-                    pts = torch.from_numpy(obj.points).float()[None]
-                    metric = add_s if obj.symmetric else add
-                    d = metric(p.R, p.t, torch.from_numpy(f.R).float()[None], torch.from_numpy(f.t).float()[None], pts)
-                    hits.append(float(d[0]) < 0.1 * obj.diameter)
-                recalls[name] = round(sum(hits) / len(hits), 4)
-            entry["add_recall_0.1d"] = recalls
+            predictor_est = Predictor(ckpt, objects=[{**info, "eta": float(fit.eta[0])}])
+            poses_est = [predictor_est(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
+            entry["add_recall_0.1d"] = {"true_eta": _recall(poses_true, rendered, obj), "estimated_eta": _recall(poses_est, rendered, obj)}
         out[obj.name] = entry
     return out
+
+
+def _recall(poses, frames, obj) -> float:
+    """ADD(-S) recall at 0.1 d of one pose per frame."""
+    from pppkit.metrics import add, add_s
+
+    metric = add_s if obj.symmetric else add
+    pts = torch.from_numpy(obj.points).float()[None]
+    hits = [
+        float(metric(p.R, p.t, torch.from_numpy(f.R).float()[None], torch.from_numpy(f.t).float()[None], pts)[0]) < 0.1 * obj.diameter
+        for p, f in zip(poses, frames)
+    ]
+    return round(sum(hits) / len(hits), 4)
 
 
 def main() -> None:
@@ -160,6 +162,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     camera = DEFAULT_CAMERA.scaled(args.scale)
+    _fit_frames([render_frame("teapot", seed=0, camera=DEFAULT_CAMERA.scaled(0.1))], "diffuse")  # warm-up
 
     result: dict = {"bench": "refractive_index", "frames": args.frames, "camera_scale": args.scale, "objects": {}}
     for name in args.objects:
