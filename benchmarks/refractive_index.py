@@ -28,12 +28,10 @@ import time
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from pppkit.data import OBJECT_NAMES, get_object, render_frame
 from pppkit.data.raycast import DEFAULT_CAMERA
 from pppkit.data.simulator import SceneConfig
-from pppkit.geometry import roi_intrinsics
 from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
 
 KIND = {"diffuse": "diffuse", "transparent": "diffuse", "metal": "specular"}
@@ -86,7 +84,8 @@ def _delta(fit: dict, eta: float) -> float | None:
 
 
 def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str) -> dict:
-    """η from the network's normals and the pose accuracy with estimated vs true η, per checkpoint object."""
+    """η from the network's normals (Predictor.refractive_index_inputs) and the pose accuracy with
+    estimated vs true η, per checkpoint object."""
     from pppkit.lit.checkpoint import load_checkpoint
     from pppkit.lit.predictor import Predictor
 
@@ -99,25 +98,11 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         predictor = Predictor(ckpt)
         rendered = [render_frame(obj, seed=(777, obj.obj_id, i), camera=camera, config=config) for i in range(frames)]
         rendered = [f for f in rendered if f.px_count_visib > 0]
-        dolps, aolps, normals, rays, masks, poses_true = [], [], [], [], [], []
-        for f in rendered:
-            pred = predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id])
-            batch = predictor.make_batch(torch.from_numpy(f.quad), f.K, [f.bbox_visib], [obj.obj_id])
-            s = predictor.out_size
-            quad = batch["quad"]  # (1, 4, C, in, in): pooled to the output grid (Stokes are linear)
-            pooled = F.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(1, 4, -1, s, s).double()
-            pri = PolarPriors(compile=False)(pooled, eta=obj.eta)
-            K_out = roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s).double()
-            dolps.append(pri.dolp)
-            aolps.append(pri.aolp)
-            normals.append(pred.output.normals.double())
-            rays.append(view_directions(K_out, s, s))
-            masks.append(pred.output.mask_logits > 0)
-            poses_true.append(pred.poses["patch"])
-        cat = lambda xs: torch.cat(xs, 0)  # noqa: E731
+        inputs = [predictor.refractive_index_inputs(f.quad, f.K, [f.bbox_visib], [obj.obj_id]) for f in rendered]
+        poses_true = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
         kind = KIND[obj.material.kind]
         fit = estimate_refractive_index(
-            cat(dolps), cat(normals), cat(rays), cat(masks), kind, aolp=cat(aolps), groups=torch.zeros(len(rendered), dtype=torch.long)
+            **{k: torch.cat([x[k] for x in inputs]) for k in inputs[0]}, kind=kind, groups=torch.zeros(len(rendered), dtype=torch.long)
         )
         entry = {
             "frames": len(rendered),
@@ -129,8 +114,8 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
             "determined": bool(fit.determined[0]),
         }
         if bool(fit.determined[0]):
-            predictor_est = Predictor(ckpt, objects=[{**info, "eta": float(fit.eta[0])}])
-            poses_est = [predictor_est(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
+            predictor.objects[obj.obj_id]["eta"] = float(fit.eta[0])  # the second pass
+            poses_est = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
             entry["add_recall_0.1d"] = {"true_eta": _recall(poses_true, rendered, obj), "estimated_eta": _recall(poses_est, rendered, obj)}
         out[obj.name] = entry
     return out

@@ -20,7 +20,7 @@ from torch import Tensor
 from pppkit.geometry import bbox_to_roi, coordinate_map, crop_roi, roi_intrinsics
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.inference import METHODS, RoiPrediction, predict_rois
-from pppkit.polar import demosaic
+from pppkit.polar import PolarPriors, demosaic, view_directions
 
 __all__ = ["Predictor", "image_to_quad"]
 
@@ -184,3 +184,38 @@ class Predictor:
         return predict_rois(self.net, self.make_batch(quad, K, boxes, obj_ids), self.methods, self.ransac)
 
     predict = __call__
+
+    @torch.no_grad()
+    def refractive_index_inputs(
+        self,
+        image: Tensor | np.ndarray,
+        K: Tensor | np.ndarray,
+        boxes: Any,
+        obj_ids: Any,
+        *,
+        pattern: str | None = None,
+        scale: float | None = None,
+    ) -> dict[str, Tensor]:
+        """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
+
+        The first pass of an explicit two-pass η estimate (see docs/polarisation.md): the network's
+        normals and mask (logit > 0) at the objects' current ``eta``, the DOLP and AOLP of the ROI
+        quadruplet averaged down to the output grid (averaging the images averages the Stokes
+        vectors, which are linear), and the viewing rays of the output grid. Fit with
+        ``estimate_refractive_index(**inputs, kind=...)``, optionally pooled over frames with
+        ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
+
+        Args:
+            image, K, boxes, obj_ids, pattern, scale: as :meth:`__call__`.
+
+        Returns:
+            dict with ``dolp``, ``aolp`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
+            :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool, ``s`` the output size.
+        """
+        batch = self.make_batch(image_to_quad(image, pattern, scale=scale), K, boxes, obj_ids)
+        out = predict_rois(self.net, batch, (), self.ransac).output
+        quad, s = batch["quad"], self.out_size
+        pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
+        pol = PolarPriors(compile=False)(pooled, batch["eta"])
+        rays = view_directions(roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s), s, s)
+        return {"dolp": pol.dolp, "aolp": pol.aolp, "normals": out.normals, "view_dirs": rays, "mask": out.mask_logits > 0}
