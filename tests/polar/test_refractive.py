@@ -91,6 +91,10 @@ def test_degenerate_inputs_are_undetermined():
     rho, phi = _measure((n, rays, mask), 1.5, "diffuse")
     empty = estimate_refractive_index(rho, n, rays, torch.zeros_like(mask))
     assert int(empty.num_informative) == 0 and not bool(empty.determined)
+    # differentiable through an undetermined fit too: zero, finite gradients
+    rho_g = rho.clone().requires_grad_(True)
+    (grad,) = torch.autograd.grad(estimate_refractive_index(rho_g, n, rays, torch.zeros_like(mask)).eta.nan_to_num().sum(), rho_g)
+    assert bool((grad == 0).all())
     few = torch.zeros_like(mask)
     few[..., 10, 20:30] = True  # 10 oblique pixels: below min_pixels
     assert not bool(estimate_refractive_index(rho, n, rays, few, min_pixels=20).determined)
