@@ -56,8 +56,9 @@ def test_recovers_eta_noise_free(kind, shape, eta):
 
 
 @pytest.mark.parametrize("kind", ["diffuse", "specular"])
-def test_recovers_eta_with_noise(kind):
-    scene = _sphere()
+@pytest.mark.parametrize("shape", ["sphere", "plane"])
+def test_recovers_eta_with_noise(kind, shape):
+    scene = _sphere() if shape == "sphere" else _plane()
     n, rays, mask = scene
     errs, stds = [], []
     for seed in range(4):
