@@ -1,7 +1,7 @@
 """BOP file formats: ``models_info.json``, ``scene_gt/camera/gt_info.json`` and results CSV (mm on disk, m in memory)."""
 
 from .models_info import load_models_info, save_models_info
-from .results import bop_results_filename, bop_rows, read_bop_results, write_bop_results
+from .results import bop_dataset_name, bop_results_filename, bop_rows, read_bop_results, write_bop_results
 from .scene import (
     load_scene_camera,
     load_scene_gt,
@@ -12,6 +12,7 @@ from .scene import (
 )
 
 __all__ = [
+    "bop_dataset_name",
     "bop_results_filename",
     "bop_rows",
     "load_models_info",

@@ -13,29 +13,63 @@ import numpy as np
 
 from ._json import PathLike, to_list
 
-__all__ = ["bop_results_filename", "bop_rows", "read_bop_results", "write_bop_results"]
+__all__ = ["bop_dataset_name", "bop_results_filename", "bop_rows", "read_bop_results", "write_bop_results"]
 
 HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
-_NAME = re.compile(r"^[A-Za-z0-9.]+$")
+# What the BOP toolkit's ``inout.parse_result_filename`` can split back: it takes the base name up
+# to the first '.', the method up to the first '_', then DATASET-SPLIT[-SPLITTYPE] split on '-'.
+_PART = {
+    "method": re.compile(r"^[A-Za-z0-9-]+$"),      # a '-' inside the method parses
+    "dataset": re.compile(r"^[A-Za-z0-9]+$"),
+    "split": re.compile(r"^[A-Za-z0-9]+$"),
+    "split_type": re.compile(r"^[A-Za-z0-9]+$"),
+}
 
 
 def bop_results_filename(method: str, dataset: str, split: str, split_type: str | None = None) -> str:
     """Challenge file name ``METHOD_DATASET-SPLIT[-SPLITTYPE].csv``.
 
-    The BOP toolkit parses the name by ``_`` and ``-``, so none of the parts may contain them.
+    The BOP toolkit parses the name back (``inout.parse_result_filename``): the base name up to the
+    first ``.``, the method up to the first ``_``, then dataset, split and split type separated by
+    ``-``. So every part is letters and digits, and the method may also hold ``-``
+    (``pppnet-patch``); ``.`` and ``_`` are refused everywhere. Map a free-form dataset name with
+    :func:`bop_dataset_name`.
+
+    Raises:
+        ValueError: a part with another character (the part and the value in the message).
 
     Example:
-        >>> bop_results_filename("pppnet", "phocal", "test")
-        'pppnet_phocal-test.csv'
+        >>> bop_results_filename("pppnet-patch", "phocal", "test")
+        'pppnet-patch_phocal-test.csv'
     """
     parts = {"method": method, "dataset": dataset, "split": split}
     if split_type is not None:
         parts["split_type"] = split_type
     for name, value in parts.items():
-        if not _NAME.match(value):
-            raise ValueError(f"{name} must be letters, digits or '.', without '_' or '-' (BOP parses the file name), got {value!r}")
+        if not _PART[name].match(value):
+            allowed = "letters, digits and '-'" if name == "method" else "letters and digits"
+            raise ValueError(
+                f"{name} must be {allowed} only (the BOP toolkit parses the file name on '.', '_' and '-'), got {value!r}"
+            )
     suffix = f"-{split_type}" if split_type is not None else ""
     return f"{method}_{dataset}-{split}{suffix}.csv"
+
+
+def bop_dataset_name(name: str) -> str:
+    """The dataset part of a BOP file name for a free-form dataset name: ``name`` without every
+    character other than letters and digits (``"ppp_real-v2"`` -> ``"ppprealv2"``).
+
+    Raises:
+        ValueError: nothing is left.
+
+    Example:
+        >>> bop_dataset_name("ppp_real-v2"), bop_dataset_name("sim")
+        ('ppprealv2', 'sim')
+    """
+    out = re.sub(r"[^A-Za-z0-9]", "", str(name))
+    if not out:
+        raise ValueError(f"dataset name {name!r} has no letter or digit left for a BOP file name")
+    return out
 
 
 def bop_rows(
@@ -107,7 +141,7 @@ def write_bop_results(path: PathLike, rows: Iterable[Mapping[str, Any]]) -> None
 
     Example:
         >>> import tempfile, os
-        >>> p = os.path.join(tempfile.mkdtemp(), bop_results_filename("pppnet", "phocal", "test"))
+        >>> p = os.path.join(tempfile.mkdtemp(), bop_results_filename("pppnet-patch", "phocal", "test"))
         >>> write_bop_results(p, [{"scene_id": 1, "im_id": 3, "obj_id": 2, "score": 0.9,
         ...                        "R": np.eye(3), "t": [0.01, 0.0, 0.5], "time": 0.064}])
         >>> print(open(p).read().splitlines()[1])

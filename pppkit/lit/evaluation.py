@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from pppkit.io import bop_results_filename, bop_rows, write_bop_results
+from pppkit.io import bop_dataset_name, bop_results_filename, bop_rows, write_bop_results
 from pppkit.lit.inference import METHODS, STAGES, RoiPrediction, predict_rois
 from pppkit.lit.pictures import draw_box_overlay, normals_to_rgb, save_overlays, save_sheet, to_display
 from pppkit.metrics import PoseEvaluator
@@ -123,8 +123,8 @@ def evaluate(
     Args:
         net: ``PPPNet``; put in eval mode here (BatchNorm statistics, no dropout).
         batches: iterable of ROI batches (a test DataLoader).
-        out_dir: where to write ``<method_name>.<solver>_<dataset>-<split>.csv`` and ``pictures/``;
-            None writes nothing.
+        out_dir: where to write the BOP results ``<method_name>-<solver>_<dataset>-<split>.csv``
+            (e.g. ``pppnet-patch_sim-test.csv``) and ``pictures/``; None writes nothing.
         methods: solvers, ``"patch"`` and/or ``"ransac"``.
         primary: solver drawn in the box overlays.
         ransac: kwargs of :func:`pppkit.pnp.dense_ransac_pnp`.
@@ -133,7 +133,9 @@ def evaluate(
         max_samples: stop after this many ROIs (None = all).
         overlays: number of ROIs drawn with GT (green) and predicted (blue) 3D boxes.
         sheet: number of ROIs in the input / priors / normals / NOCS sheet.
-        bop_dataset, split, method_name: parts of the BOP file names (letters, digits, '.').
+        bop_dataset: dataset part of the BOP file names, mapped by :func:`pppkit.io.bop_dataset_name`
+            (characters other than letters and digits dropped: ``my_sim`` -> ``mysim``).
+        split, method_name: parts of the BOP file names (letters and digits; the method also '-').
         progress: show a tqdm bar.
         total: number of batches, for the bar.
 
@@ -142,6 +144,8 @@ def evaluate(
     """
     if primary not in methods:
         raise ValueError(f"primary: {primary!r} is not among methods {tuple(methods)}")
+    # Checked before the work: a name the BOP toolkit cannot parse raises here, naming the part.
+    bop_names = {m: bop_results_filename(f"{method_name}-{m}", bop_dataset_name(bop_dataset), split) for m in methods}
     net = net.to(device).eval()
     evaluator = PoseEvaluator(methods=tuple(methods), object_names=dict(object_names) if object_names else None)
     stage_times: dict[str, list[float]] = defaultdict(list)
@@ -203,7 +207,7 @@ def evaluate(
         out.mkdir(parents=True, exist_ok=True)
         shared_ms = timing.get("priors", 0.0) + timing.get("network", 0.0)
         for method, p in poses.items():
-            result.files[f"bop_{method}"] = _write_bop(out, p, shared_ms + timing.get(method, 0.0), f"{method_name}.{method}", bop_dataset, split)
+            result.files[f"bop_{method}"] = _write_bop(out / bop_names[method], p, shared_ms + timing.get(method, 0.0))
         if overlay_images:
             result.files["overlays"] = save_overlays(out / "pictures" / f"overlays_{primary}.png", overlay_images, overlay_labels)
         if sheet_rows:
@@ -211,13 +215,12 @@ def evaluate(
     return result
 
 
-def _write_bop(out: Path, p: Mapping[str, np.ndarray], roi_ms: float, method: str, dataset: str, split: str) -> Path:
+def _write_bop(path: Path, p: Mapping[str, np.ndarray], roi_ms: float) -> Path:
     """BOP CSV of one solver; the time of an image is the per-ROI time × its number of ROIs (seconds)."""
     per_image: dict[tuple[int, int], int] = defaultdict(int)
     for s, i in zip(p["scene_id"].tolist(), p["im_id"].tolist()):
         per_image[(s, i)] += 1
     times = [per_image[(s, i)] * roi_ms * 1e-3 for s, i in zip(p["scene_id"].tolist(), p["im_id"].tolist())]
     rows = bop_rows(p["scene_id"], p["im_id"], p["obj_id"], p["R"], p["t"], time=times, success=p["success"])
-    path = out / bop_results_filename(method, dataset, split)
     write_bop_results(path, rows)
     return path

@@ -1,13 +1,20 @@
 """BOP results CSV: round trip, on-disk format (R row-major, t mm), per-image time, names, errors."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from pppkit.io import bop_results_filename, bop_rows, read_bop_results, write_bop_results
+from omegaconf import OmegaConf
+
+import pppkit.conf
+from pppkit.io import bop_dataset_name, bop_results_filename, bop_rows, read_bop_results, write_bop_results
+from pppkit.lit.inference import METHODS
+
+CONF = Path(pppkit.conf.__file__).parent
 
 
 def _rows(n=5):
@@ -69,12 +76,65 @@ def test_bop_rows_from_tensors_skips_failures(tmp_path):
         bop_rows([1, 1, 1], [0, 0, 1], [3, 4, 3], R[:2], t)
 
 
+def toolkit_parse_result_filename(path):
+    """The BOP toolkit's ``inout.parse_result_filename`` rule, written from its documented behaviour:
+    base name up to the first '.', method up to the first '_', then DATASET-SPLIT[-SPLITTYPE]."""
+    name = Path(path).name.split(".")[0]
+    info = name.split("_")
+    method = info[0]
+    dataset_info = info[1].split("-")  # IndexError for 'pppnet.patch_sim-test.csv', as in the toolkit
+    return {"method": method, "dataset": dataset_info[0], "split": dataset_info[1],
+            "split_type": dataset_info[2] if len(dataset_info) > 2 else None}
+
+
+def test_toolkit_rule_refuses_the_old_names():
+    with pytest.raises(IndexError):
+        toolkit_parse_result_filename("pppnet.patch_sim-test.csv")
+    assert toolkit_parse_result_filename("pppnet-patch_sim-test.csv")["method"] == "pppnet-patch"
+
+
+def _data_names():
+    """Every dataset name pppkit's configs give (data.name of each data config and experiment)."""
+    names = set()
+    for path in sorted(CONF.glob("data/*.yaml")) + sorted(CONF.glob("experiment/*.yaml")):
+        cfg = OmegaConf.load(path)
+        name = cfg.get("name") if path.parent.name == "data" else OmegaConf.select(cfg, "data.name")
+        if name is not None:
+            names.add(str(name))
+    assert {"sim", "real", "demo"} <= names
+    return sorted(names)
+
+
+@pytest.mark.parametrize("solver", METHODS)
+@pytest.mark.parametrize("dataset", [*_data_names(), "ppp_real-v2", "my.sim"])
+@pytest.mark.parametrize("split", ["test", "val"])
+def test_every_written_name_parses_back(solver, dataset, split):
+    # the names evaluate() writes: <method_name>-<solver>_<bop_dataset_name(data.name)>-<split>.csv
+    name = bop_results_filename(f"pppnet-{solver}", bop_dataset_name(dataset), split)
+    parsed = toolkit_parse_result_filename(name)
+    assert parsed == {"method": f"pppnet-{solver}", "dataset": bop_dataset_name(dataset), "split": split, "split_type": None}
+    assert name.endswith(".csv") and name.count(".") == 1
+
+
 def test_filenames():
     assert bop_results_filename("pppnet", "phocal", "test") == "pppnet_phocal-test.csv"
-    assert bop_results_filename("pppnet", "tless", "test", "primesense") == "pppnet_tless-test-primesense.csv"
-    for bad in (("ppp_net", "phocal", "test"), ("pppnet", "pho-cal", "test"), ("pppnet", "phocal", "")):
-        with pytest.raises(ValueError, match="BOP parses"):
-            bop_results_filename(*bad)
+    assert bop_results_filename("pppnet-patch", "phocal", "test") == "pppnet-patch_phocal-test.csv"
+    name = bop_results_filename("pppnet", "tless", "test", "primesense")
+    assert name == "pppnet_tless-test-primesense.csv"
+    assert toolkit_parse_result_filename(name)["split_type"] == "primesense"
+    bad = [("ppp_net", "phocal", "test"), ("pppnet.patch", "phocal", "test"), ("pppnet", "pho-cal", "test"),
+           ("pppnet", "pho_cal", "test"), ("pppnet", "pho.cal", "test"), ("pppnet", "phocal", ""),
+           ("pppnet", "phocal", "te-st"), ("pppnet", "phocal", "test", "a_b")]
+    for args in bad:
+        with pytest.raises(ValueError, match="BOP toolkit parses"):
+            bop_results_filename(*args)
+
+
+def test_dataset_name_mapping():
+    assert bop_dataset_name("ppp_real-v2.1") == "ppprealv21"
+    assert bop_dataset_name("sim") == "sim"
+    with pytest.raises(ValueError, match="no letter or digit"):
+        bop_dataset_name("_-.")
 
 
 def test_reader_errors(tmp_path):

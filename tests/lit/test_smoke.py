@@ -45,6 +45,8 @@ def test_train_then_eval_writes_every_file(trained):
     ev = out.eval
     for key in ("report_md", "report_json", "bop_patch", "bop_ransac", "overlays", "sheet"):
         assert ev.files[key].is_file() and ev.files[key].stat().st_size > 0, key
+    # names the BOP toolkit parses back (tests/io/test_results.py holds its rule)
+    assert (ev.files["bop_patch"].name, ev.files["bop_ransac"].name) == ("pppnet-patch_smoke-test.csv", "pppnet-ransac_smoke-test.csv")
     report = json.loads(ev.files["report_json"].read_text())
     assert report["info"]["num_rois"] == _test_frames(root)  # every test frame of the 8, none of the val ones
     for m in ("patch", "ransac"):

@@ -1,7 +1,7 @@
 # Simulated polarisation data (the default): rendered once to disk by pppkit's ray caster
 # (pppkit.data.write_dataset: resumable, skips finished frames), then read from the on-disk layout
 # exactly like real data. Render ahead of time with `pppkit-render` (same data config).
-name: sim                      # dataset name (BOP results file names: letters, digits, '.')
+name: sim                      # dataset name (BOP results file names keep its letters and digits)
 root: ${oc.env:PPPKIT_DATA_DIR,data_cache}/${data.name}
 objects: [cup]                 # zoo names: cup teapot can fork knife bottle (or mesh configs)
 camera: null                   # null = the paper's 612x512 camera; {scale: 0.5} = half resolution; or Camera fields
