@@ -20,21 +20,31 @@ from torch import Tensor
 from pppkit.geometry import bbox_to_roi, coordinate_map, crop_roi, roi_intrinsics
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.inference import METHODS, RoiPrediction, predict_rois
-from pppkit.polar import demosaic
+from pppkit.polar import demosaic, sensor_counts
 
 __all__ = ["Predictor", "image_to_quad"]
 
 
-def image_to_quad(image: Tensor | np.ndarray, pattern: str | None = None, *, scale: float | None = None) -> Tensor:
+def image_to_quad(
+    image: Tensor | np.ndarray,
+    pattern: str | None = None,
+    *,
+    scale: float | None = None,
+    bits: int | None = None,
+    align: str = "low",
+) -> Tensor:
     """A polarisation image in any of the usual forms → linear quadruplet :math:`(4, C, H, W)` float32.
 
     Args:
         image: a quadruplet :math:`(4, C, H, W)` (angles 0, 45, 90, 135°; float or integer), or a raw
             sensor mosaic :math:`(H, W)` (then ``pattern`` is required).
         pattern: ``"mono"`` or ``"rgb"`` for a raw mosaic (:func:`pppkit.polar.demosaic`); None for a quadruplet.
-        scale: multiply the values by this. Default: integer input is divided by its type's maximum
-            (uint8 → /255, uint16 → /65535) — the same normalisation as the dataset reader; float
-            input is taken as is.
+        scale: multiply the values by this. Default: integer input is divided by its full scale,
+            2**bits − 1 (uint8 → /255, uint16 → /65535 when ``bits`` is None) — the same
+            normalisation as the dataset reader; float input is taken as is.
+        bits: significant bits per sample of integer input (e.g. 12 for a 12-bit sensor in uint16).
+        align: ``"low"`` or ``"high"``: where the ``bits`` sit in the 16-bit (uint8: 8-bit) word
+            (see :func:`pppkit.polar.sensor_counts`).
 
     Returns:
         :math:`(4, C, H, W)` float32, linear, ≥ 0.
@@ -42,17 +52,26 @@ def image_to_quad(image: Tensor | np.ndarray, pattern: str | None = None, *, sca
     Example:
         >>> image_to_quad(np.full((4, 3, 2, 2), 255, dtype=np.uint8)).max().item()
         1.0
+        >>> image_to_quad(torch.full((4, 1, 2, 2), 4095 << 4, dtype=torch.int32), bits=12, align="high").max().item()
+        1.0
     """
     x = torch.as_tensor(np.ascontiguousarray(image)) if isinstance(image, np.ndarray) else image
     if not isinstance(x, Tensor):
         raise TypeError(f"image must be a Tensor or ndarray, got {type(image).__name__}")
-    default_scale = 1.0 if x.is_floating_point() else 1.0 / float(torch.iinfo(x.dtype).max)
+    if x.is_floating_point():
+        if bits is not None or align != "low":
+            raise TypeError(f"bits and align describe integer images, got {x.dtype} with bits={bits!r}, align={align!r}")
+        default_scale = 1.0
+    else:
+        default_scale = 1.0 / (2**bits - 1 if bits is not None else float(torch.iinfo(x.dtype).max))
     if pattern is not None:
         if x.ndim != 2:
             raise ValueError(f"image: a raw mosaic must be (H, W), got {tuple(x.shape)}")
-        x = demosaic(x[None], pattern)[0]
+        x = demosaic(x[None], pattern, bits=bits, align=align)[0]
     elif x.ndim != 4 or x.shape[0] != 4:
         raise ValueError(f"image: expected a quadruplet (4, C, H, W) or a raw (H, W) with pattern=, got {tuple(x.shape)}")
+    elif not x.is_floating_point():
+        x = sensor_counts(x, bits, align)
     return x.float() * (default_scale if scale is None else float(scale))
 
 
@@ -164,6 +183,8 @@ class Predictor:
         *,
         pattern: str | None = None,
         scale: float | None = None,
+        bits: int | None = None,
+        align: str = "low",
     ) -> RoiPrediction:
         """Estimate the pose of each (box, object id).
 
@@ -174,13 +195,15 @@ class Predictor:
             obj_ids: :math:`(N,)`.
             pattern: ``"mono"`` / ``"rgb"`` for a raw mosaic.
             scale: intensity scale (see :func:`image_to_quad`).
+            bits, align: sample depth of integer input and where it sits in the 16-bit word,
+                ``"low"`` or ``"high"`` (e.g. ``bits=12, align="high"``; see :func:`image_to_quad`).
 
         Returns:
             :class:`~pppkit.lit.inference.RoiPrediction`: ``poses[method]`` is a
             :class:`~pppkit.pnp.PoseResult` (R, t in metres, camera frame; success; ...), ``output``
             the dense maps (mask logits, normals, NOCS) per ROI, ``time_ms`` per stage.
         """
-        quad = image_to_quad(image, pattern, scale=scale)
+        quad = image_to_quad(image, pattern, scale=scale, bits=bits, align=align)
         return predict_rois(self.net, self.make_batch(quad, K, boxes, obj_ids), self.methods, self.ransac)
 
     predict = __call__

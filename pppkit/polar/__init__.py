@@ -11,7 +11,7 @@ from .fresnel import (
     zenith_from_dolp_diffuse,
     zenith_from_dolp_specular,
 )
-from .mosaic import PATTERNS, demosaic, mosaic
+from .mosaic import ALIGNS, PATTERNS, demosaic, mosaic, sensor_counts
 from .normals import (
     physical_normals,
     rotate_from_optical_axis,
@@ -31,6 +31,7 @@ from .stokes import (
 from .synthetic import sphere_normals
 
 __all__ = [
+    "ALIGNS",
     "COMPILE_MIN_PIXELS",
     "DEFAULT_ANGLES",
     "PATTERNS",
@@ -53,6 +54,7 @@ __all__ = [
     "render_polarisation",
     "rotate_from_optical_axis",
     "rotate_to_optical_axis",
+    "sensor_counts",
     "sphere_normals",
     "stokes_from_intensities",
     "unpolarised_intensity",

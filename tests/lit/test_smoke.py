@@ -15,6 +15,7 @@ from pppkit.io import read_bop_results
 from pppkit.lit.data import build_datamodule
 from pppkit.lit.predictor import Predictor
 from pppkit.lit.run import run_eval, run_train
+from pppkit.polar import demosaic
 
 DATA = [
     "data.name=smoke",
@@ -115,6 +116,23 @@ def test_predictor_gives_the_poses_of_eval(trained):
             if ref["success"][i]:
                 np.testing.assert_allclose(got.R[0].numpy(), ref["R"][i], atol=1e-5)
                 np.testing.assert_allclose(got.t[0].numpy(), ref["t"][i], atol=1e-6)
+
+
+def test_predictor_takes_16_bit_colour_raw_frames(trained):
+    # a 12-bit colour mosaic stored in the high bits of uint16 (IMX250MYR cameras): the same poses as
+    # the quadruplet demosaiced by hand (tests/polar/test_mosaic.py checks demosaic) scaled by 1 / 4095
+    _, _, out = trained
+    predictor = Predictor(out.best_ckpt)
+    counts = torch.from_numpy(np.random.default_rng(0).integers(0, 4096, size=(48, 64))).to(torch.int32)
+    raw = (counts << 4).to(torch.uint16)
+    K, box = np.array([[60.0, 0, 32], [0, 60.0, 24], [0, 0, 1]]), [[20, 12, 24, 20]]
+    obj = int(next(iter(predictor.objects)))
+    got = predictor(raw, K, box, [obj], pattern="rgb", bits=12, align="high")
+    quad = demosaic(raw[None], "rgb", bits=12, align="high")[0] / 4095.0
+    assert quad.max() > 0.99
+    ref = predictor(quad, K, box, [obj])
+    torch.testing.assert_close(got.output.nocs, ref.output.nocs, rtol=0, atol=1e-6)
+    torch.testing.assert_close(got.poses["patch"].t, ref.poses["patch"].t, rtol=0, atol=1e-6)
 
 
 def test_predictor_rejects_unknown_objects(trained):

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import torch
 
@@ -86,3 +87,135 @@ def test_errors():
         demosaic(torch.rand(8, 8), "mono")
     with pytest.raises(TypeError, match="real"):
         demosaic(torch.zeros(1, 8, 8, dtype=torch.bool), "mono")
+
+
+# ---- integer frames of any bit depth, against a numpy reference written from the layout definition:
+# 2×2 polariser cell: row 0 = 90°, 45°; row 1 = 135°, 0°. Colour: 2×2 blocks R G / G B, each block a
+# polariser cell. Each angle's samples are interpolated bilinearly on their own lattice; in colour, each
+# angle's half-resolution image is an RGGB Bayer image demosaiced bilinearly first.
+
+CELL = {(0, 0): 2, (0, 1): 1, (1, 0): 3, (1, 1): 0}  # (row, col) in the cell -> index of 0/45/90/135°
+RGGB = {(0, 0): 0, (0, 1): 1, (1, 0): 1, (1, 1): 2}  # (row, col) of the 2×2 block -> R, G, B
+
+
+def _lerp_axis(values, known, axis):
+    """Linear interpolation along ``axis`` from the rows where ``known`` (1-D bool) is true; beyond the
+    last known row the nearest one (the edge rule of pppkit's normalised interpolation)."""
+    values = np.moveaxis(values, axis, 0)
+    idx = np.flatnonzero(known)
+    out = np.empty_like(values)
+    for r in range(values.shape[0]):
+        lo, hi = idx[idx <= r], idx[idx >= r]
+        if lo.size and hi.size:
+            a, b = lo[-1], hi[0]
+            out[r] = values[a] if a == b else (values[a] * (b - r) + values[b] * (r - a)) / (b - a)
+        else:
+            out[r] = values[(lo if lo.size else hi)[-1 if lo.size else 0]]
+    return np.moveaxis(out, 0, axis)
+
+
+def _lattice_fill(image, r0, c0, step):
+    """Bilinear fill of ``image`` from its samples at rows r0::step, cols c0::step."""
+    h, w = image.shape
+    rows = np.zeros(h, bool)
+    rows[r0::step] = True
+    cols = np.zeros(w, bool)
+    cols[c0::step] = True
+    return _lerp_axis(_lerp_axis(image, cols, 1), rows, 0)
+
+
+def _bayer_bilinear(sub):
+    """RGGB bilinear demosaicing (R and B on their square lattices, G the mean of its 4 neighbours,
+    mirrored at the border)."""
+    out = np.empty(sub.shape + (3,))
+    out[..., 0] = _lattice_fill(sub, 0, 0, 2)
+    out[..., 2] = _lattice_fill(sub, 1, 1, 2)
+    g = sub.copy()
+    pad = np.pad(sub, 1, mode="reflect")
+    cross = (pad[:-2, 1:-1] + pad[2:, 1:-1] + pad[1:-1, :-2] + pad[1:-1, 2:]) / 4
+    rb = np.zeros(sub.shape, bool)
+    rb[0::2, 0::2] = rb[1::2, 1::2] = True
+    g[rb] = cross[rb]
+    out[..., 1] = g
+    return out
+
+
+def reference_demosaic(counts, pattern):
+    """(H, W) float counts -> (4, C, H, W) by the layout definition above."""
+    h, w = counts.shape
+    C = 1 if pattern == "mono" else 3
+    out = np.zeros((4, C, h, w))
+    for (i, j), a in CELL.items():
+        sub = counts[i::2, j::2]
+        colours = sub[..., None] if pattern == "mono" else _bayer_bilinear(sub)
+        for c in range(C):
+            full = np.zeros((h, w))
+            full[i::2, j::2] = colours[..., c]
+            out[a, c] = _lattice_fill(full, i, j, 2)
+    return out
+
+
+def reference_mosaic(angle_colour_values):
+    """(4, 3, H, W) -> (H, W) raw colour frame sampled by the layout definition."""
+    _, _, h, w = angle_colour_values.shape
+    raw = np.zeros((h, w), angle_colour_values.dtype)
+    for y in range(h):
+        for x in range(w):
+            raw[y, x] = angle_colour_values[CELL[(y % 2, x % 2)], RGGB[((y // 2) % 2, (x // 2) % 2)], y, x]
+    return raw
+
+
+def test_reference_layout_agrees_with_the_sensor_cell_written_out():
+    # the 4×4 colour-polariser cell written out by hand: colour*1000 + angle in degrees
+    values = (np.array([1000, 2000, 3000])[None, :, None, None] + np.array([0, 45, 90, 135])[:, None, None, None])
+    raw = reference_mosaic(np.broadcast_to(values, (4, 3, 4, 4)))
+    assert raw.tolist() == [[1090, 1045, 2090, 2045], [1135, 1000, 2135, 2000], [2090, 2045, 3090, 3045], [2135, 2000, 3135, 3000]]
+
+
+CASES = [(np.uint8, 8, "low"), (np.uint8, 6, "high"), (np.uint16, 16, "low"), (np.uint16, 12, "low"),
+         (np.uint16, 12, "high"), (np.uint16, 10, "high"), (np.uint16, 10, "low")]
+
+
+@pytest.mark.parametrize("pattern", ["mono", "rgb"])
+@pytest.mark.parametrize(("dtype", "bits", "align"), CASES)
+def test_integer_frames_match_the_numpy_reference(pattern, dtype, bits, align):
+    rng = np.random.default_rng(bits)
+    counts = rng.integers(0, 2**bits, size=(24, 32))
+    counts[0, 0], counts[1, 1] = 0, 2**bits - 1  # both ends of the range
+    word = 8 if dtype == np.uint8 else 16
+    raw = (counts << (word - bits if align == "high" else 0)).astype(dtype)
+    out = demosaic(torch.from_numpy(raw)[None], pattern, bits=bits, align=align)[0].double().numpy()
+    ref = reference_demosaic(counts.astype(np.float64), pattern)
+    assert out.shape == ref.shape
+    if pattern == "mono":
+        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-3)
+    else:  # OpenCV rounds its Bayer output to the integer word
+        tol = 0.5 / 2 ** (word - bits if align == "high" else 0) + 1e-3
+        np.testing.assert_allclose(out, ref, rtol=0, atol=tol)
+        # at every site the sampled colour and angle come back exactly (the layout itself)
+        for y in range(24):
+            for x in range(32):
+                assert out[CELL[(y % 2, x % 2)], RGGB[((y // 2) % 2, (x // 2) % 2)], y, x] == counts[y, x]
+
+
+def test_sensor_counts_and_bit_depth_errors():
+    from pppkit.polar import sensor_counts
+
+    u16 = torch.tensor([0, 1, 4095], dtype=torch.int32).to(torch.uint16)
+    assert sensor_counts(u16, bits=12).tolist() == [0.0, 1.0, 4095.0]
+    assert sensor_counts(u16).tolist() == [0.0, 1.0, 4095.0]  # bits=None: the whole word
+    raw = torch.full((1, 8, 8), 4096, dtype=torch.int32).to(torch.uint16)
+    with pytest.raises(ValueError, match=r"\[0, 4095\] for bits=12, align='low'.*align='high'"):
+        demosaic(raw, "rgb", bits=12)
+    with pytest.raises(ValueError, match=r"bits must be an int in \[1, 16\]"):
+        demosaic(raw, "mono", bits=17)
+    with pytest.raises(ValueError, match=r"bits must be an int in \[1, 8\]"):
+        demosaic(torch.zeros(1, 8, 8, dtype=torch.uint8), "rgb", bits=12)
+    with pytest.raises(ValueError, match="align must be one of"):
+        demosaic(raw, "rgb", bits=16, align="msb")
+    with pytest.raises(TypeError, match="bits and align describe integer"):
+        demosaic(torch.rand(1, 8, 8), "mono", bits=12)
+    with pytest.raises(ValueError, match="non-negative"):
+        demosaic(torch.full((1, 8, 8), -1, dtype=torch.int32), "mono")
+    with pytest.raises(TypeError, match="integer tensor"):
+        sensor_counts(torch.rand(3))
