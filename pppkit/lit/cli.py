@@ -7,7 +7,7 @@ directories with Hydra's search path, e.g. ``hydra.searchpath=[file:///abs/my_co
 
 Examples (shell)::
 
-    pppkit-render data.objects=[cup] data.render.frames=200
+    pppkit-render data.objects=[cup] data.render.num_frames=200
     pppkit-train experiment=demo
     pppkit-train -m model=pppnet,rgb,polar_rgb data.objects=[cup],[can]
     pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt          # on the run's own data
