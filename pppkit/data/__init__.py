@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
+from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
 from .datasets import (
     SAMPLE_KEYS,
     ObjectMeta,
@@ -65,6 +66,7 @@ from .zoo import (
 
 __all__ = [
     "AUGMENT_KEYS",
+    "BOP_TARGETS",
     "DEFAULT_CAMERA",
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
@@ -95,6 +97,7 @@ __all__ = [
     "encode_normals",
     "fresnel_reflectance",
     "get_object",
+    "load_bop_scene",
     "load_split",
     "make_sample",
     "make_split",
@@ -108,6 +111,7 @@ __all__ = [
     "sample_scene",
     "sample_texture",
     "seed_from",
+    "write_bop_dataset",
     "write_dataset",
     "write_frame",
 ]

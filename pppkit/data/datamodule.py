@@ -39,6 +39,8 @@ class PolarDataModule(LightningDataModule):
         seed: seed of shuffling, augmentation and simulated scenes.
         padding / zoom_scale / zoom_shift: ROI padding and dynamic zoom-in (training).
         test_bbox: ``"gt"`` or ``"pred"`` (``pred_bbox.json``) boxes at validation/test; bbox_jitter: test-time jitter.
+        test_detections: with ``test_bbox="pred"``, a BOP detections JSON used instead of
+            ``pred_bbox.json`` (see :class:`~pppkit.data.PolarPoseDataset`).
         num_points: model points per object.
         val_split: on-disk split used for validation: ``"val"`` (default) or ``"test"`` (warns: choosing
             the checkpoint on the test split biases the test results).
@@ -82,6 +84,7 @@ class PolarDataModule(LightningDataModule):
         zoom_scale: Sequence[float] = (0.75, 1.25),
         zoom_shift: float = 0.25,
         test_bbox: str = "gt",
+        test_detections: str | None = None,
         bbox_jitter: float = 0.0,
         num_points: int = 1000,
         val_split: str = "val",
@@ -135,6 +138,7 @@ class PolarDataModule(LightningDataModule):
             "num_points": int(num_points),
         }
         self.test_bbox, self.val_split = test_bbox, val_split
+        self.test_detections = None if test_detections is None else str(test_detections)
         self.lengths = {
             "train": int(train_length),
             "val": int(val_length),
@@ -179,6 +183,7 @@ class PolarDataModule(LightningDataModule):
             self.objects,
             train=train,
             bbox="gt" if train else self.test_bbox,
+            detections=None if train else self.test_detections,
             seed=self.seed,
             min_visib_fract=0.0 if train else self.test_min_visib_fract,
             augment=self.augment if train else None,

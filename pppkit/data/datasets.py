@@ -30,6 +30,8 @@ from pppkit.geometry import (
     site_encode,
 )
 from pppkit.io import (
+    best_detection,
+    load_bop_detections,
     load_models_info,
     load_scene_camera,
     load_scene_gt,
@@ -449,7 +451,12 @@ class PolarPoseDataset(_RoiDataset):
         in_size / out_size / padding: ROI geometry (paper 256 -> 64, padding 1.5).
         train: dynamic zoom-in (default: ``split == "train"``).
         zoom_scale / zoom_shift: zoom-in ranges.
-        bbox: ``"gt"`` (``bbox_visib`` of ``scene_gt_info.json``) or ``"pred"`` (``pred_bbox.json`` per object folder).
+        bbox: ``"gt"`` (``bbox_visib`` of ``scene_gt_info.json``) or ``"pred"`` (``pred_bbox.json`` per
+            object folder, or ``detections``).
+        detections: with ``bbox="pred"``, a BOP detections JSON (:func:`~pppkit.io.load_bop_detections`,
+            e.g. the challenge's default detections) used instead of ``pred_bbox.json``: each instance
+            takes the highest-scoring box of its object (``category_id`` = obj_id) in its image, the
+            scene id of an object folder being its obj_id.
         bbox_jitter: test-time box jitter (fraction of the box size).
         num_points: model points sampled per object (seeded).
         seed: seed for points and augmentation.
@@ -490,6 +497,7 @@ class PolarPoseDataset(_RoiDataset):
         zoom_scale: tuple[float, float] = (0.75, 1.25),
         zoom_shift: float = 0.25,
         bbox: str = "gt",
+        detections: str | Path | None = None,
         bbox_jitter: float = 0.0,
         num_points: int = 1000,
         seed: int = 0,
@@ -518,6 +526,9 @@ class PolarPoseDataset(_RoiDataset):
             raise FileNotFoundError(f"{self.root}: dataset folder not found")
         if bbox not in ("gt", "pred"):
             raise ValueError(f"bbox must be 'gt' or 'pred', got {bbox!r}")
+        if detections is not None and bbox != "pred":
+            raise ValueError(f"detections={str(detections)!r} are test boxes: pass bbox='pred' with them (got bbox={bbox!r})")
+        bop_dets = load_bop_detections(detections) if detections is not None else None
         self.split, self.bbox = split, bbox
         split_ids = self._split_ids(split)
         self.cache = cache_bytes if isinstance(cache_bytes, FrameCache) else FrameCache(cache_bytes)
@@ -558,7 +569,7 @@ class PolarPoseDataset(_RoiDataset):
             info = load_scene_gt_info(folder / "scene_gt_info.json")
             cam_path = folder / "scene_camera.json"
             cams = load_scene_camera(cam_path) if cam_path.is_file() else {}
-            preds = self._load_preds(folder) if bbox == "pred" else {}
+            preds = self._load_preds(folder) if bbox == "pred" and bop_dets is None else {}
             ids = sorted(gt) if split_ids is None else split_ids.get(name)
             if ids is None:
                 raise ValueError(
@@ -594,7 +605,12 @@ class PolarPoseDataset(_RoiDataset):
                         "bbox_visib" if "bbox_visib" in info[im_id][k] else "bbox_obj"
                     )
                     box = info[im_id][k][box_key]
-                    if bbox == "pred":
+                    if bop_dets is not None:
+                        # scene_id = obj_id: one object folder is one BOP scene
+                        box = best_detection(bop_dets, obj_id, im_id, obj_id)
+                        if box is None:
+                            raise ValueError(f"{detections}: no detection of object {obj_id} in scene {obj_id}, image {im_id}")
+                    elif bbox == "pred":
                         if im_id not in preds:
                             raise ValueError(
                                 f"{folder / 'pred_bbox.json'}: no detection for image id {im_id}"

@@ -1,5 +1,6 @@
-"""BOP file formats: ``models_info.json``, ``scene_gt/camera/gt_info.json`` and results CSV (mm on disk, m in memory)."""
+"""BOP file formats: ``models_info.json``, ``scene_gt/camera/gt_info.json``, results CSV and detections JSON (mm on disk, m in memory)."""
 
+from .detections import best_detection, load_bop_detections, save_bop_detections
 from .models_info import load_models_info, save_models_info
 from .results import bop_dataset_name, bop_results_filename, bop_rows, read_bop_results, write_bop_results
 from .scene import (
@@ -12,14 +13,17 @@ from .scene import (
 )
 
 __all__ = [
+    "best_detection",
     "bop_dataset_name",
     "bop_results_filename",
     "bop_rows",
+    "load_bop_detections",
     "load_models_info",
     "load_scene_camera",
     "load_scene_gt",
     "load_scene_gt_info",
     "read_bop_results",
+    "save_bop_detections",
     "save_models_info",
     "save_scene_camera",
     "save_scene_gt",

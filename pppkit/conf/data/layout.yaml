@@ -16,6 +16,7 @@ padding: 1.5
 zoom_scale: [0.75, 1.25]
 zoom_shift: 0.25
 test_bbox: gt                  # pred: use root/<object>/pred_bbox.json detections at test time
+test_detections: null           # with test_bbox=pred: a BOP detections JSON instead of pred_bbox.json (docs/metrics.md)
 bbox_jitter: 0.0
 num_points: 1000
 val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns

@@ -22,6 +22,7 @@ padding: 1.5
 zoom_scale: [0.75, 1.25]       # dynamic zoom-in at training
 zoom_shift: 0.25
 test_bbox: gt                  # gt | pred (pred_bbox.json)
+test_detections: null           # with test_bbox=pred: a BOP detections JSON instead of pred_bbox.json (docs/metrics.md)
 bbox_jitter: 0.0
 num_points: 1000
 val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns

@@ -1,0 +1,214 @@
+"""The BOP dataset layout: write a pppkit dataset for the BOP toolkit, read BOP scenes back.
+
+:func:`write_bop_dataset` turns a dataset in pppkit's on-disk layout (:mod:`pppkit.data.layout`,
+simulated by :func:`~pppkit.data.write_dataset`) into the layout the BOP toolkit evaluates::
+
+    out/
+      camera.json                        fx, fy, cx, cy, width, height, depth_scale (of the first frame)
+      models/, models_eval/              models_info.json (mm) + obj_{obj_id:06d}.ply (mm); the toolkit
+                                         scores with models_eval/
+      test_targets_bop19.json            every instance of the written "test" split
+      <split>/<scene_id:06d>/            scene_id = obj_id: one object folder is one scene
+        rgb/{im_id:06d}.png              unpolarised intensity, the mean of the four polarised images
+        pol/{im_id:06d}_{0,45,90,135}.png  the polarised images (pppkit's own; the toolkit ignores it)
+        mask/{im_id:06d}_{gt_id:06d}.png, mask_visib/...   per instance (gt_id: index in scene_gt.json)
+        depth/{im_id:06d}.png            where the source has depth (mm = value * depth_scale)
+        scene_gt.json (mm), scene_camera.json, scene_gt_info.json
+
+Image ids stay pppkit's, so a results CSV of ``pppkit-eval`` (scene_id = obj_id, im_id) scores
+against this dataset as written. :func:`load_bop_scene` reads a BOP scene folder back (poses in
+metres, ``K``, boxes, masks).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from pppkit.io import (
+    load_models_info,
+    load_scene_camera,
+    load_scene_gt,
+    load_scene_gt_info,
+    save_scene_camera,
+    save_scene_gt,
+    save_scene_gt_info,
+)
+
+from .layout import ANGLE_SUFFIXES, load_split, read_image
+
+__all__ = ["BOP_TARGETS", "load_bop_scene", "write_bop_dataset"]
+
+BOP_TARGETS = "test_targets_bop19.json"  # the toolkit's default targets file name
+
+
+def _write_image(path: Path, rgb: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), rgb[..., ::-1] if rgb.ndim == 3 else rgb):
+        raise OSError(f"{path}: cannot write image")
+
+
+def _copy(src: Path, dst: Path) -> None:
+    if not src.is_file():
+        raise FileNotFoundError(f"{src}: file not found")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src, dst)
+
+
+def _unpolarised(pol: Sequence[np.ndarray]) -> np.ndarray:
+    """Mean of the four polarised images, rounded back to their integer type."""
+    mean = np.mean(np.stack([p.astype(np.float64) for p in pol]), axis=0)
+    return np.round(mean).astype(pol[0].dtype)
+
+
+def _scene_id(gt: dict[int, list[dict[str, Any]]], ids: Sequence[int], folder: Path) -> int:
+    obj_ids = sorted({int(e["obj_id"]) for i in ids for e in gt[i]})
+    if len(obj_ids) != 1:
+        raise ValueError(f"{folder}: a BOP scene is one object folder with one obj_id, got obj_ids {obj_ids}")
+    return obj_ids[0]
+
+
+def write_bop_dataset(
+    root: str | Path,
+    out: str | Path,
+    splits: Sequence[str] = ("test",),
+    objects: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """Write a dataset in pppkit's layout as a BOP dataset (layout in the module docstring).
+
+    Args:
+        root: pppkit dataset (``split.json``, ``models/``, one folder per object with
+            ``scene_gt.json`` in metres, ``scene_camera.json``, ``scene_gt_info.json``, ``pol/``,
+            ``mask_visib/`` and optionally ``mask/`` and ``depth/``).
+        out: BOP dataset folder to write (name it like the results files' dataset part, see
+            :func:`pppkit.io.bop_dataset_name`).
+        splits: splits of ``split.json`` to write, each as ``out/<split>/``.
+        objects: object folder names (default: every object of each split).
+
+    Returns:
+        ``{"root": out, "scenes": {split: {object name: scene_id}}, "images": count, "targets": count}``.
+
+    Raises:
+        ValueError: a split missing from ``split.json``, an object folder with several obj_ids or a
+            frame with several instances (pppkit's masks are per frame), two folders of one obj_id.
+        FileNotFoundError: a file the BOP layout needs (named).
+
+    Example:
+        >>> import tempfile
+        >>> from pppkit.data import DEFAULT_CAMERA, write_dataset
+        >>> src = tempfile.mkdtemp()
+        >>> _ = write_dataset(src, ["can"], num_frames=2, split=0.5, camera=DEFAULT_CAMERA.scaled(0.1), progress=False)
+        >>> summary = write_bop_dataset(src, tempfile.mkdtemp(), splits=("train", "test"))
+        >>> summary["scenes"], summary["images"]
+        ({'train': {'can': 3}, 'test': {'can': 3}}, 2)
+    """
+    root, out = Path(root), Path(out)
+    split_data = load_split(root)
+    for split in splits:
+        if split not in split_data or not isinstance(split_data[split], dict):
+            raise ValueError(f"splits: {split!r} is not a split of {root / 'split.json'}")
+    infos = load_models_info(root / "models" / "models_info.json")
+    for models in ("models", "models_eval"):
+        _copy(root / "models" / "models_info.json", out / models / "models_info.json")
+        for obj_id in infos:
+            _copy(root / "models" / f"obj_{obj_id:06d}.ply", out / models / f"obj_{obj_id:06d}.ply")
+    scenes: dict[str, dict[str, int]] = {}
+    targets: list[dict[str, int]] = []
+    camera: dict[str, float] | None = None
+    images = 0
+    for split in splits:
+        names = sorted(split_data[split]) if objects is None else list(objects)
+        scenes[split] = {}
+        for name in names:
+            folder = root / name
+            if name not in split_data[split]:
+                raise ValueError(f"objects: {name!r} has no {split!r} frames in {root / 'split.json'}")
+            ids = sorted(int(i) for i in split_data[split][name])
+            gt = load_scene_gt(folder / "scene_gt.json", unit="m")
+            info = load_scene_gt_info(folder / "scene_gt_info.json")
+            cams = load_scene_camera(folder / "scene_camera.json")
+            missing = [i for i in ids if i not in gt or i not in cams or i not in info]
+            if missing:
+                raise ValueError(f"{folder}: images {missing} of {split!r} lack scene_gt.json, scene_camera.json or scene_gt_info.json entries")
+            if not ids:
+                continue
+            scene_id = _scene_id(gt, ids, folder)
+            if scene_id in scenes[split].values():
+                raise ValueError(f"{folder}: obj_id {scene_id} is already the scene of another folder in {split!r}")
+            scenes[split][name] = scene_id
+            scene = out / split / f"{scene_id:06d}"
+            for im_id in ids:
+                if len(gt[im_id]) != 1:
+                    raise ValueError(f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)")
+                pol_paths = [folder / "pol" / f"{im_id:06d}_{a}.png" for a in ANGLE_SUFFIXES]
+                pol = [read_image(p) for p in pol_paths]
+                for src in pol_paths:
+                    _copy(src, scene / "pol" / src.name)
+                _write_image(scene / "rgb" / f"{im_id:06d}.png", _unpolarised(pol))
+                for kind in ("mask", "mask_visib"):
+                    src = folder / kind / f"{im_id:06d}.png"
+                    if kind == "mask_visib" or src.is_file():
+                        _copy(src, scene / kind / f"{im_id:06d}_{0:06d}.png")
+                depth = folder / "depth" / f"{im_id:06d}.png"
+                if depth.is_file():
+                    _copy(depth, scene / "depth" / depth.name)
+                if camera is None:
+                    K = cams[im_id]["K"]
+                    camera = {"cx": float(K[0, 2]), "cy": float(K[1, 2]), "fx": float(K[0, 0]), "fy": float(K[1, 1]),
+                              "height": int(pol[0].shape[0]), "width": int(pol[0].shape[1]),
+                              "depth_scale": float(cams[im_id]["depth_scale"])}
+                if split == "test":
+                    targets.append({"im_id": im_id, "inst_count": 1, "obj_id": scene_id, "scene_id": scene_id})
+                images += 1
+            save_scene_gt(scene / "scene_gt.json", {i: gt[i] for i in ids}, unit="mm")
+            save_scene_camera(scene / "scene_camera.json", {i: cams[i] for i in ids})
+            save_scene_gt_info(scene / "scene_gt_info.json", {i: info[i] for i in ids})
+    if camera is not None:
+        (out / "camera.json").write_text(json.dumps(camera, indent=2) + "\n")
+    if "test" in splits:
+        (out / BOP_TARGETS).write_text(json.dumps(targets, indent=2) + "\n")
+    return {"root": str(out), "scenes": scenes, "images": images, "targets": len(targets)}
+
+
+def load_bop_scene(scene_dir: str | Path, *, masks: bool = True) -> dict[int, dict[str, Any]]:
+    """Read one BOP scene folder: per image ``K``, ``depth_scale`` and its instances.
+
+    Args:
+        scene_dir: ``<dataset>/<split>/<scene_id:06d>`` with ``scene_gt.json`` (mm),
+            ``scene_camera.json``, ``scene_gt_info.json`` and ``mask*/{im_id:06d}_{gt_id:06d}.png``.
+        masks: also read ``mask`` and ``mask_visib`` (bool ``(H, W)``; None where a file is absent).
+
+    Returns:
+        ``{im_id: {"K": (3, 3), "depth_scale": float, "objects": [{"obj_id", "R" (3, 3), "t" (3,)
+        metres, "bbox_obj", "bbox_visib" (4,) xywh, "visib_fract", "px_count_*", "mask", "mask_visib"}]}}``.
+
+    Raises:
+        ValueError: an image whose instance count differs between ``scene_gt.json`` and
+            ``scene_gt_info.json``, or without a camera.
+    """
+    scene = Path(scene_dir)
+    gt = load_scene_gt(scene / "scene_gt.json", unit="mm")
+    info = load_scene_gt_info(scene / "scene_gt_info.json")
+    cams = load_scene_camera(scene / "scene_camera.json")
+    out = {}
+    for im_id, objs in gt.items():
+        if len(info.get(im_id, [])) != len(objs):
+            raise ValueError(f"{scene / 'scene_gt_info.json'}: image {im_id} has {len(info.get(im_id, []))} entries, scene_gt.json {len(objs)}")
+        if im_id not in cams:
+            raise ValueError(f"{scene / 'scene_camera.json'}: no camera for image {im_id}")
+        entries = []
+        for k, obj in enumerate(objs):
+            entry = {**info[im_id][k], **obj}
+            if masks:
+                for kind in ("mask", "mask_visib"):
+                    path = scene / kind / f"{im_id:06d}_{k:06d}.png"
+                    entry[kind] = read_image(path) > 0 if path.is_file() else None
+            entries.append(entry)
+        out[im_id] = {"K": cams[im_id]["K"], "depth_scale": cams[im_id]["depth_scale"], "objects": entries}
+    return out
