@@ -89,11 +89,16 @@ def _command_lines() -> list[tuple[str, str, list[str]]]:
 
 
 def _jobs(overrides: list[str]) -> list[tuple[str, ...]]:
-    """Jobs that try every value of a multirun's sweeps (``a=1,2 b=[x],[y]``) at least once: one
-    sweep at a time over its values, the other sweeps at their first (each compose costs ~0.5 s)."""
+    """Jobs that try every config-group choice of a multirun's sweeps (``model=a,b``) at least once:
+    one sweep at a time over its values, the others at their first. A sweep of a plain key
+    (``data.objects=[x],[y]``) is composed at its first value only (every value was parsed; each
+    compose costs ~0.5 s)."""
     choices = []
     for o in OverridesParser.create().parse_overrides(overrides):
-        if o.is_sweep_override():
+        is_group = (ROOT / "pppkit" / "conf" / o.key_or_group).is_dir()
+        if o.is_sweep_override() and not is_group:
+            choices.append([f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"])
+        elif o.is_sweep_override():
             choices.append([f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()])
         else:
             choices.append([o.input_line])

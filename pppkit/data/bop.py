@@ -212,3 +212,20 @@ def load_bop_scene(scene_dir: str | Path, *, masks: bool = True) -> dict[int, di
             entries.append(entry)
         out[im_id] = {"K": cams[im_id]["K"], "depth_scale": cams[im_id]["depth_scale"], "objects": entries}
     return out
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m pppkit.data.bop ROOT OUT [--splits test ...] [--objects cup ...]``: write and print the summary."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Write a pppkit dataset in the BOP layout (for the BOP toolkit).")
+    parser.add_argument("root", help="pppkit dataset folder (e.g. data_cache/sim)")
+    parser.add_argument("out", help="BOP dataset folder to write, named as the results files' dataset (e.g. bop/sim)")
+    parser.add_argument("--splits", nargs="+", default=["test"], help="splits of split.json to write (default: test)")
+    parser.add_argument("--objects", nargs="+", default=None, help="object folders (default: all of each split)")
+    args = parser.parse_args(argv)
+    print(json.dumps(write_bop_dataset(args.root, args.out, args.splits, args.objects)))
+
+
+if __name__ == "__main__":
+    main()

@@ -155,3 +155,12 @@ def test_bop_detections_errors_and_datamodule(small_dataset, tmp_path):
         PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8, bbox="pred", detections=path)
     with pytest.raises(ValueError, match="pass bbox='pred'"):
         PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8, detections=path)
+
+
+def test_command_line_writes_the_test_split(small_dataset, tmp_path, capsys):
+    from pppkit.data.bop import main
+
+    main([str(small_dataset), str(tmp_path / "sim"), "--objects", "can"])
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["scenes"] == {"test": {"can": 3}} and summary["targets"] == len(load_split(small_dataset)["test"]["can"])
+    assert sorted(p.name for p in (tmp_path / "sim" / "test").iterdir()) == ["000003"]
