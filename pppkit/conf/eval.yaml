@@ -20,7 +20,7 @@ eval:
   max_samples: null
   overlays: 8
   sheet: 4
-  bop_dataset: ${data.name}
+  bop_dataset: ${data.name}  # BOP files pppnet-{patch,ransac}_<this, letters and digits kept>-<split>.csv
 
 hydra:
   run:

@@ -33,7 +33,7 @@ eval:
   max_samples: null    # cap on test ROIs (null = all)
   overlays: 8          # pictures: 3D box overlays for this many test ROIs
   sheet: 4             # pictures: input / priors / normals / NOCS sheet for this many ROIs
-  bop_dataset: ${data.name}
+  bop_dataset: ${data.name}  # BOP files pppnet-{patch,ransac}_<this, letters and digits kept>-<split>.csv
 
 hydra:
   run:
