@@ -83,14 +83,24 @@ def mosaic(quad: Tensor, pattern: str) -> Tensor:
     return quad[:, angle, colour, y, x].unsqueeze(1)
 
 
-def _spread(sparse: Tensor, weight: Tensor) -> Tensor:
-    """Bilinear fill of samples on a 2-periodic grid: normalised 3×3 tent convolution."""
-    k = torch.tensor([1.0, 2.0, 1.0], dtype=sparse.dtype, device=sparse.device)
-    kernel = (k[:, None] * k[None, :]).view(1, 1, 3, 3)
-    shape = sparse.shape
-    num = F.conv2d(sparse.reshape(-1, 1, *shape[-2:]), kernel, padding=1)
-    den = F.conv2d(weight.reshape(-1, 1, *shape[-2:]), kernel, padding=1)
-    return (num / den).reshape(shape)
+def _upsample(samples: Tensor, offset: int, dim: int) -> Tensor:
+    """Linear interpolation along ``dim`` of samples at positions ``offset + 2k`` onto every
+    position ``0 … 2n − 1``; a position with one sample beside it (the border) takes that sample."""
+    dim = dim % samples.ndim
+    n = samples.shape[dim]
+    if offset == 0:  # s_0, (s_0 + s_1) / 2, s_1, …, s_{n-1}, s_{n-1}
+        nxt = torch.cat((samples.narrow(dim, 1, n - 1), samples.narrow(dim, n - 1, 1)), dim)
+        pair = (samples, (samples + nxt) / 2)
+    else:  # s_0, s_0, (s_0 + s_1) / 2, s_1, …
+        prev = torch.cat((samples.narrow(dim, 0, 1), samples.narrow(dim, 0, n - 1)), dim)
+        pair = ((prev + samples) / 2, samples)
+    return torch.stack(pair, dim + 1).flatten(dim, dim + 1)
+
+
+def _fill_angles(half: Tensor) -> Tensor:
+    """(B, 4, C, H/2, W/2) samples of each angle → (B, 4, C, H, W), bilinear on each angle's own grid."""
+    full = [_upsample(_upsample(half[:, a], j, -1), i, -2) for a, (i, j) in enumerate(_ANGLE_OFFSETS)]
+    return torch.stack(full, 1)
 
 
 def _word_bits(dtype: torch.dtype) -> int:
@@ -182,7 +192,7 @@ def demosaic(raw: Tensor, pattern: str, *, bits: int | None = None, align: str =
         >>> demosaic(raw16, "mono", bits=12, align="high")[0, :, 0, 1, 1].tolist()
         [0.0, 1.0, 2.0, 3.0]
     """
-    channels = _check_pattern(pattern)
+    _check_pattern(pattern)
     if not isinstance(raw, Tensor):
         raise TypeError(f"raw must be a Tensor, got {type(raw).__name__}")
     if raw.ndim == 4 and raw.shape[1] == 1:
@@ -193,23 +203,17 @@ def demosaic(raw: Tensor, pattern: str, *, bits: int | None = None, align: str =
         raise TypeError(f"raw must be real-valued, got {raw.dtype}")
     if raw.is_floating_point() and (bits is not None or align != "low"):
         raise TypeError(f"bits and align describe integer raw frames, got {raw.dtype} raw with bits={bits!r}, align={align!r}")
-    b, h, w = raw.shape
-    _check_size(h, w, pattern, "raw")
-    out_dtype = raw.dtype if raw.is_floating_point() else torch.float32
+    _check_size(*raw.shape[-2:], pattern, "raw")
     if pattern == "mono":
-        values = raw.to(out_dtype) if raw.is_floating_point() else sensor_counts(raw, bits, align)
-        samples = values.unsqueeze(1).unsqueeze(1)  # (B, 1, 1, H, W)
+        values = raw if raw.is_floating_point() else sensor_counts(raw, bits, align)
+        half = torch.stack([values[:, i::2, j::2] for i, j in _ANGLE_OFFSETS], 1).unsqueeze(2)  # (B, 4, 1, H/2, W/2)
     else:
-        samples = _bayer_per_angle(raw, bits, align)  # (B, 1, 3, H, W) float32 counts, colour at every site
-    angle, _ = _index_maps(h, w, pattern, raw.device)
-    weight = (angle == torch.arange(4, device=raw.device).view(4, 1, 1)).to(out_dtype)  # (4, H, W)
-    weight = weight.view(1, 4, 1, h, w)
-    sparse = samples * weight  # (B, 4, C, H, W)
-    return _spread(sparse, weight.expand(b, 4, channels, h, w))
+        half = _bayer_per_angle(raw, bits, align)  # (B, 4, 3, H/2, W/2) float32 counts
+    return _fill_angles(half)
 
 
 def _bayer_per_angle(raw: Tensor, bits: int | None, align: str) -> Tensor:
-    """RGB at every sensor site: each angle's half-resolution RGGB image through OpenCV."""
+    """(B, 4, 3, H/2, W/2) RGB of each angle's half-resolution RGGB image, through OpenCV."""
     if raw.is_floating_point():
         raise TypeError(
             f"'rgb' demosaic needs 8- or 16-bit integer raw values (OpenCV Bayer), got {raw.dtype}; "
@@ -224,13 +228,13 @@ def _bayer_per_angle(raw: Tensor, bits: int | None, align: str) -> Tensor:
             raise ValueError(f"'rgb' raw values must lie in [0, 65535] (OpenCV Bayer is 16-bit at most), got a maximum of {hi}")
         frame = words.cpu().numpy().astype(np.uint16)
     b, h, w = frame.shape
-    out = np.zeros((b, h, w, 3), dtype=np.float32)
+    out = np.zeros((b, 4, h // 2, w // 2, 3), dtype=np.float32)
     for k in range(b):
-        for i, j in _ANGLE_OFFSETS:
+        for a, (i, j) in enumerate(_ANGLE_OFFSETS):
             # OpenCV's bilinear Bayer overwrites its 1-px border (native samples included); a
             # 2-px mirror (even, so the RGGB phase is kept) makes the border interior
             sub = cv2.copyMakeBorder(np.ascontiguousarray(frame[k, i::2, j::2]), 2, 2, 2, 2, cv2.BORDER_REFLECT_101)
-            out[k, i::2, j::2] = cv2.cvtColor(sub, _BAYER_RGGB)[2:-2, 2:-2]
+            out[k, a] = cv2.cvtColor(sub, _BAYER_RGGB)[2:-2, 2:-2]
     # high-aligned words go through OpenCV unshifted (its rounding then costs a fraction of a count)
     counts = torch.from_numpy(out) / float(2**shift)
-    return counts.to(raw.device).permute(0, 3, 1, 2).unsqueeze(1)
+    return counts.to(raw.device).permute(0, 1, 4, 2, 3)

@@ -219,3 +219,21 @@ def test_sensor_counts_and_bit_depth_errors():
         demosaic(torch.full((1, 8, 8), -1, dtype=torch.int32), "mono")
     with pytest.raises(TypeError, match="integer tensor"):
         sensor_counts(torch.rand(3))
+
+
+@pytest.mark.parametrize("pattern", ["mono", "rgb"])
+def test_uint16_frames_agree_with_polanalyser(pattern):
+    # an established implementation of the same sensors (IMX250MZR / MYR), where it has the same
+    # support: away from the border, and within its integer rounding (two OpenCV stages, 1 count)
+    pa = pytest.importorskip("polanalyser")
+    counts = np.random.default_rng(1).integers(0, 4096, size=(32, 48)).astype(np.uint16)
+    code = pa.COLOR_PolarMono if pattern == "mono" else pa.COLOR_PolarRGB
+    theirs = np.stack(pa.demosaicing(counts, code)).astype(np.float64)  # (4, H, W[, 3 BGR]) at 0, 45, 90, 135°
+    theirs = theirs[:, None] if pattern == "mono" else theirs[..., ::-1].transpose(0, 3, 1, 2)
+    ours = demosaic(torch.from_numpy(counts)[None], pattern, bits=12)[0].double().numpy()
+    np.testing.assert_allclose(ours[..., 4:-4, 4:-4], theirs[..., 4:-4, 4:-4], rtol=0, atol=1.0)
+
+
+def test_mono_float_demosaic_is_differentiable():
+    raw = torch.rand(1, 4, 6, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda r: demosaic(r, "mono"), (raw,))
