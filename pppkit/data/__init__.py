@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
+from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
 from .datasets import (
     SAMPLE_KEYS,
     ObjectMeta,
@@ -73,6 +74,7 @@ from .zoo import (
 
 __all__ = [
     "AUGMENT_KEYS",
+    "BOP_TARGETS",
     "DEFAULT_CAMERA",
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
@@ -107,6 +109,7 @@ __all__ = [
     "fresnel_reflectance",
     "get_object",
     "load_fingerprint",
+    "load_bop_scene",
     "load_split",
     "make_sample",
     "make_split",
@@ -122,6 +125,7 @@ __all__ = [
     "sample_texture",
     "seed_from",
     "select_objects",
+    "write_bop_dataset",
     "write_dataset",
     "write_frame",
 ]

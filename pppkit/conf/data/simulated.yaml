@@ -1,7 +1,7 @@
 # Simulated polarisation data (the default): rendered once to disk by pppkit's ray caster
 # (pppkit.data.write_dataset: resumable, skips finished frames), then read from the on-disk layout
 # exactly like real data. Render ahead of time with `pppkit-render` (same data config).
-name: sim                      # dataset name (BOP results file names: letters, digits, '.')
+name: sim                      # dataset name (BOP results file names keep its letters and digits)
 root: ${oc.env:PPPKIT_DATA_DIR,data_cache}/${data.name}
 objects: [cup]                 # zoo names: cup teapot can fork knife bottle (or mesh configs)
 camera: null                   # null = the paper's 612x512 camera; {scale: 0.5} = half resolution; or Camera fields
@@ -23,6 +23,7 @@ padding: 1.5
 zoom_scale: [0.75, 1.25]       # dynamic zoom-in at training
 zoom_shift: 0.25
 test_bbox: gt                  # gt | pred (pred_bbox.json)
+test_detections: null           # with test_bbox=pred: a BOP detections JSON instead of pred_bbox.json (docs/metrics.md)
 bbox_jitter: 0.0
 num_points: 1000
 val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns
