@@ -148,8 +148,9 @@ def run_demo(
             f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
             f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}",
             f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
-            f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth}, ROI {cfg.model.in_size} → {cfg.model.out_size}, "
-            f"decoder width {cfg.model.decoder_width}",
+            f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth} of width {cfg.model.get('encoder_width', 64)}, "
+            f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder_width}, "
+            f"mask attention {cfg.model.get('mask_attention', 'none')}",
             f"- time: render {timings['render_s']:.0f} s, untrained eval {timings['eval_untrained_s']:.0f} s, "
             f"train + eval {timings['train_and_eval_s']:.0f} s, total {timings['total_s']:.0f} s",
             "",
