@@ -7,6 +7,7 @@ kornia (``kornia.geometry.conversions``, ``kornia.geometry.camera.project_points
 """
 
 from pppkit.geometry.box import BoxViews, render_box_nocs, sample_box_views
+from pppkit.geometry.camera import inverse_3x3
 from pppkit.geometry.roi import (
     bbox_to_roi,
     coordinate_map,
@@ -35,6 +36,7 @@ __all__ = [
     "crop_roi_masked",
     "dynamic_zoom_in",
     "egocentric_to_allocentric",
+    "inverse_3x3",
     "matrix_to_rot6d",
     "render_box_nocs",
     "roi_intrinsics",

@@ -38,11 +38,11 @@ def check_shape(x: object, name: str, shape: Sequence[int | str | None], *, lead
 
 def check_batch(name_to_tensor: dict[str, Tensor]) -> int:
     """Check that all tensors share the first dimension; return it."""
-    sizes = {name: int(t.shape[0]) for name, t in name_to_tensor.items()}
-    values = set(sizes.values())
-    if len(values) != 1:
-        raise ValueError(f"batch sizes differ: {sizes}")
-    return values.pop()
+    sizes = [t.shape[0] for t in name_to_tensor.values()]
+    # compared, not converted with int(): a traced (symbolic) batch size stays symbolic
+    if any(size != sizes[0] for size in sizes[1:]):
+        raise ValueError(f"batch sizes differ: { {name: int(t.shape[0]) for name, t in name_to_tensor.items()} }")
+    return sizes[0]
 
 
 def check_positive_int(value: object, name: str) -> int:

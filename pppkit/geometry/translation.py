@@ -6,6 +6,7 @@ import torch
 from torch import Tensor
 
 from pppkit.geometry._checks import check_batch, check_positive_int, check_shape
+from pppkit.geometry.camera import inverse_3x3
 
 __all__ = ["site_encode", "site_decode"]
 
@@ -84,5 +85,5 @@ def site_decode(site: Tensor, K: Tensor, roi_center: Tensor, roi_size: Tensor, o
     o = roi_center + site[:, :2] * roi_size[:, None]
     t_z = site[:, 2] * (out_size / roi_size)
     o_h = torch.cat((o, torch.ones_like(o[:, :1])), dim=1)
-    ray = torch.linalg.solve(K, o_h[:, :, None])[:, :, 0]
+    ray = (inverse_3x3(K) @ o_h[:, :, None])[:, :, 0]
     return ray * (t_z[:, None] / ray[:, 2:3])

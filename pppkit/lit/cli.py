@@ -1,4 +1,4 @@
-"""Hydra entry points: ``pppkit-train``, ``pppkit-eval``, ``pppkit-render``.
+"""Hydra entry points: ``pppkit-train``, ``pppkit-eval``, ``pppkit-render``, ``pppkit-export``.
 
 The configs live inside the package (``pppkit/conf``, found as ``pkg://pppkit.conf``), so the
 commands work the same from the repository and from an installed wheel. Add your own config
@@ -12,6 +12,7 @@ Examples (shell)::
     pppkit-train -m model=pppnet,rgb,polar_rgb data.objects=[cup],[can]
     pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt          # on the run's own data
     pppkit-eval ckpt=... data=layout data.root=/data/ppp data.objects=[cup]  # on other data
+    pppkit-export ckpt=outputs/train/<run>/checkpoints/best.ckpt        # pppnet.onnx + pppnet.pt2
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-__all__ = ["CONFIG_PATH", "train", "evaluate", "render"]
+__all__ = ["CONFIG_PATH", "train", "evaluate", "render", "export"]
 
 CONFIG_PATH = "pkg://pppkit.conf"
 
@@ -53,3 +54,11 @@ def render(cfg: DictConfig) -> None:
     from pppkit.lit.run import run_render
 
     run_render(cfg)
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="export")
+def export(cfg: DictConfig) -> None:
+    """Export a checkpoint as ONNX / ``torch.export`` graphs (``conf/export.yaml``)."""
+    from pppkit.lit.export import run_export
+
+    run_export(cfg, _run_dir())

@@ -12,6 +12,17 @@ from pppkit.models.encoder import (
     ResNetEncoder,
     adapt_input_conv,
 )
+from pppkit.models.export import (
+    INPUT_NAMES,
+    ONNX_OPSET,
+    PoseGraph,
+    example_inputs,
+    export_onnx,
+    export_program,
+    max_abs_differences,
+    onnx_session,
+    output_names,
+)
 from pppkit.models.fusion import (
     ConvBNReLU,
     ModalityFusion,
@@ -23,6 +34,8 @@ from pppkit.models.pppnet import FUSIONS, VARIANTS, PPPNet, PPPNetOutput, Varian
 
 __all__ = [
     "FUSIONS",
+    "INPUT_NAMES",
+    "ONNX_OPSET",
     "RESNET_LAYERS",
     "VARIANTS",
     "BasicBlock",
@@ -32,6 +45,7 @@ __all__ = [
     "ModalityFusion",
     "PPPNet",
     "PPPNetOutput",
+    "PoseGraph",
     "PolarFusion",
     "PriorFusion",
     "ResNetEncoder",
@@ -40,4 +54,10 @@ __all__ = [
     "adapt_input_conv",
     "cpu_has_native_bf16",
     "encode_aolp",
+    "example_inputs",
+    "export_onnx",
+    "export_program",
+    "max_abs_differences",
+    "onnx_session",
+    "output_names",
 ]

@@ -11,6 +11,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from pppkit.geometry.camera import inverse_3x3
+
 from ._math import as_eta
 from .fresnel import _diffuse_sincos, _specular_sincos
 
@@ -45,7 +47,7 @@ def view_directions(K: Tensor, height: int, width: int) -> Tensor:
         indexing="ij",
     )
     pix = torch.stack([u, v, torch.ones_like(u)], dim=0).reshape(3, -1)
-    rays = torch.linalg.inv(K) @ pix  # (B, 3, HW)
+    rays = inverse_3x3(K) @ pix  # (B, 3, HW); closed form: exports to ONNX
     rays = rays / torch.linalg.vector_norm(rays, dim=1, keepdim=True)
     return rays.reshape(K.shape[0], 3, int(height), int(width))
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import warnings
 from collections.abc import Callable, Sequence
@@ -142,27 +143,49 @@ class PolarPriors(nn.Module):
         needs_grad = torch.is_grad_enabled() and any(
             isinstance(x, Tensor) and x.requires_grad for x in (quad, eta, view_dirs)
         )
-        kernel = self._select_kernel(quad, needs_grad)
         args = (quad, weights, pinv, eta, view_dirs, self.per_channel)
+        kernel = self._select_kernel(quad, needs_grad)
         if kernel is _priors_kernel:
             return PolarPriorsResult(*kernel(*args))
+        return self._run_compiled(kernel, args, needs_grad)
+
+    def _run_compiled(self, kernel: Callable[..., tuple[Tensor, ...]], args: tuple, needs_grad: bool) -> PolarPriorsResult:
+        """The compiled kernel, falling back to eager (for good) when compilation fails.
+
+        Kept out of :meth:`forward`, whose eager path then has no try-block (TorchScript has none).
+        """
+        _announce_compilation()
         try:
             # without inputs that need gradients, one compiled graph serves training and evaluation
             with torch.set_grad_enabled(needs_grad):
                 return PolarPriorsResult(*kernel(*args))
         except Exception as err:  # noqa: BLE001 -- no C++ toolchain, unsupported backend...: eager computes the same
-            warnings.warn(f"PolarPriors: torch.compile failed ({type(err).__name__}: {err}); using eager", stacklevel=2)
+            warnings.warn(f"PolarPriors: torch.compile failed ({type(err).__name__}: {err}); using eager", stacklevel=3)
             self.compile = False
             return PolarPriorsResult(*_priors_kernel(*args))
 
     def _select_kernel(self, quad: Tensor, needs_grad: bool) -> Callable[..., tuple[Tensor, ...]]:
         """The compiled kernel where it pays (large inputs, no autograd through the priors), else eager."""
+        if torch.compiler.is_exporting():  # the exported graph holds the plain ops (and no size threshold)
+            return _priors_kernel
         use = self.compile
         if use is None:
             use = quad[:, 0, 0].numel() >= COMPILE_MIN_PIXELS and not needs_grad and _compile_enabled()
         if not use:
             return _priors_kernel
         return _compiled_kernel()
+
+
+_LOG = logging.getLogger(__name__)
+
+
+@lru_cache(maxsize=1)
+def _announce_compilation() -> None:
+    """Log once per process, before the first compiled call, that it stalls while inductor compiles."""
+    _LOG.info(
+        "PolarPriors: compiling the priors kernel with torch.compile; the first call takes ~10 s "
+        "(once per process and input shape; PPPKIT_COMPILE=0 or compile=False runs eager)"
+    )
 
 
 @lru_cache(maxsize=1)

@@ -179,3 +179,18 @@ def test_compiled_kernel_matches_eager():
         compiled = PolarPriors(compile=True)(quad, eta, d.expand(2, -1, -1, -1))
     for a, b in zip(eager, compiled):
         torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
+
+
+def test_first_compiled_call_is_announced_once(monkeypatch, caplog):
+    from pppkit.polar import priors as priors_module
+
+    monkeypatch.setattr(priors_module, "_compiled_kernel", lambda: lambda *args: priors_module._priors_kernel(*args))
+    priors_module._announce_compilation.cache_clear()
+    p = PolarPriors(compile=True)
+    quad = torch.rand(1, 4, 3, 4, 4)
+    with caplog.at_level("INFO", logger="pppkit.polar.priors"):
+        p(quad, 1.5)
+        p(quad, 1.5)
+        PolarPriors(compile=False)(quad, 1.5)
+    lines = [r.getMessage() for r in caplog.records if "compiling" in r.getMessage()]
+    assert len(lines) == 1 and "first call takes ~10 s" in lines[0]

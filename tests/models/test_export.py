@@ -1,0 +1,168 @@
+"""Deployable graphs: torch.export round trip and onnxruntime parity of the whole pipeline, priors included.
+
+Exporting traces the network op by op in Python (tens of seconds for the tiny size on this CPU), so
+the whole-network checks are ``slow``; the default run exports the priors alone.
+"""
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from pppkit.lit.module import plain
+from pppkit.models import (
+    INPUT_NAMES,
+    PPPNet,
+    PoseGraph,
+    example_inputs,
+    export_onnx,
+    export_program,
+    max_abs_differences,
+    onnx_session,
+    output_names,
+)
+from pppkit.polar import PolarPriors, view_directions
+
+#: onnxruntime vs eager PyTorch, float32: every output of the tiny network agrees to this (the
+#: largest differences are in t, metres, after the SITE decoding's division by the ray's z).
+ONNX_ATOL = 1e-4
+
+
+def compose(config: str, overrides: list[str]):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_module
+
+    with initialize_config_module("pppkit.conf", version_base="1.3"):
+        return hydra_compose(config, overrides=overrides)
+
+
+def tiny_net() -> PPPNet:
+    torch.manual_seed(0)
+    net = PPPNet(**plain(compose("train", ["model/size=tiny"]).model)).eval()
+    # non-trivial batch-norm statistics, so that eval-mode folding is exercised
+    for m in net.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.running_mean.uniform_(-0.1, 0.1)
+            m.running_var.uniform_(0.5, 1.5)
+    return net
+
+
+class _PerspectivePriors(nn.Module):
+    def __init__(self) -> None:
+        super().__init__()
+        self.priors = PolarPriors()
+
+    def forward(self, quad, eta, K):
+        return tuple(self.priors(quad, eta, view_directions(K, quad.shape[-2], quad.shape[-1])))
+
+
+def test_priors_export_with_dynamic_batch():
+    g = torch.Generator().manual_seed(0)
+    K = torch.tensor([[40.0, 0.0, 7.5], [0.0, 41.0, 8.0], [0.0, 0.0, 1.0]])
+    args = (torch.rand(2, 4, 3, 16, 16, generator=g), torch.tensor([1.5, 2.75]), K.expand(2, 3, 3).clone())
+    batch = torch.export.Dim("batch", min=1, max=64)
+    program = torch.export.export(_PerspectivePriors(), args, dynamic_shapes=({0: batch}, {0: batch}, {0: batch}))
+    three = (torch.rand(3, 4, 3, 16, 16, generator=g), torch.tensor([1.35, 1.5, 2.75]), K.expand(3, 3, 3).clone())
+    for got, want in zip(program.module()(*three), _PerspectivePriors()(*three)):
+        torch.testing.assert_close(got, want, atol=1e-6, rtol=1e-5)
+    # the eager module keeps its checks
+    with pytest.raises(ValueError, match="eta must be > 1"):
+        _PerspectivePriors()(three[0], torch.tensor([1.5, 0.9, 1.5]), three[2])
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    net = tiny_net()
+    path = export_onnx(net, tmp_path_factory.mktemp("onnx") / "pppnet.onnx")
+    return net, path
+
+
+@pytest.mark.slow
+def test_onnxruntime_parity_on_every_output(exported):
+    import onnx
+
+    net, path = exported
+    model = onnx.load(str(path))
+    assert max(o.version for o in model.opset_import if o.domain in ("", "ai.onnx")) >= 18
+    session = onnx_session(path, threads=1)
+    assert [i.name for i in session.get_inputs()] == list(INPUT_NAMES)
+    assert [o.name for o in session.get_outputs()] == list(output_names(net))
+    for batch in (1, 5):  # the batch dimension is dynamic (the export traced a batch of 2)
+        inputs = example_inputs(net, batch=batch, seed=batch)
+        outputs = session.run(None, {k: v.numpy() for k, v in inputs.items()})
+        diffs = max_abs_differences(net, outputs, inputs)
+        assert set(diffs) == set(output_names(net))
+        assert all(d <= ONNX_ATOL for d in diffs.values()), diffs
+        # the pose is a rotation and a translation in front of the camera, not just "close numbers"
+        R = torch.as_tensor(outputs[-2])
+        torch.testing.assert_close(R @ R.transpose(1, 2), torch.eye(3).expand(batch, 3, 3), atol=1e-4, rtol=0)
+
+
+@pytest.mark.slow
+def test_torch_export_round_trip(tmp_path):
+    net = tiny_net().to(memory_format=torch.channels_last)  # the user's layout is not the graph's concern
+    program = export_program(net)
+    torch.export.save(program, tmp_path / "pppnet.pt2")
+    loaded = torch.export.load(tmp_path / "pppnet.pt2")
+    for batch in (1, 3):
+        inputs = example_inputs(net, batch=batch, seed=10 + batch)
+        outputs = loaded.module()(*(inputs[k] for k in INPUT_NAMES))
+        diffs = max_abs_differences(net, outputs, inputs)
+        assert all(d <= 1e-5 for d in diffs.values()), diffs
+    assert next(p for p in net.parameters() if p.ndim == 4).is_contiguous(memory_format=torch.channels_last)
+
+
+def test_export_refuses_bad_examples():
+    net = PPPNet(encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4))
+    inputs = example_inputs(net, batch=2)
+    with pytest.raises(ValueError, match="at least 2 ROIs"):
+        export_program(net, example_inputs(net, batch=1))
+    with pytest.raises(ValueError, match="missing"):
+        export_program(net, {k: v for k, v in inputs.items() if k != "K"})
+    with pytest.raises(ValueError, match="eta"):
+        export_program(net, {**inputs, "eta": torch.tensor([1.5, 0.5])})
+    with pytest.raises(ValueError, match="opset"):
+        export_onnx(net, "unused.onnx", inputs, opset=17)
+    with pytest.raises(TypeError, match="PPPNet"):
+        PoseGraph(nn.Linear(2, 2))
+
+
+def test_pose_graph_matches_predictor_path():
+    net = PPPNet(encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4)).eval()
+    inputs = example_inputs(net, batch=2)
+    with torch.no_grad():
+        outs = dict(zip(output_names(net), PoseGraph(net)(*(inputs[k] for k in INPUT_NAMES))))
+        ref = net(inputs["quad"], inputs["eta"], inputs["coords2d"], inputs["extents"], inputs["K_roi"])
+        R, t = net.decode_pose(ref, inputs["K"], inputs["roi_center"], inputs["roi_size"])
+    torch.testing.assert_close(outs["R"], R)
+    torch.testing.assert_close(outs["t"], t)
+    torch.testing.assert_close(outs["nocs"], ref.nocs)
+    assert np.isfinite(outs["t"].numpy()).all()
+
+
+
+def test_export_command_composes_and_refuses_unknown_formats(tmp_path):
+    from pppkit.lit.export import run_export
+
+    cfg = compose("export", ["ckpt=x.ckpt", "formats=[onnx]", "opset=20"])
+    assert list(cfg.formats) == ["onnx"] and cfg.opset == 20
+    with pytest.raises(ValueError, match="formats"):
+        run_export({**cfg, "formats": ["tflite"]}, tmp_path)
+
+
+@pytest.mark.slow
+def test_export_command_writes_a_program_that_matches(tmp_path, capsys):
+    import json
+
+    from pppkit.lit.export import run_export
+
+    net = tiny_net()
+    ckpt = tmp_path / "tiny.ckpt"
+    model_cfg = plain(compose("train", ["model/size=tiny"]).model)
+    torch.save({"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "hyper_parameters": {"model": model_cfg}}, ckpt)
+    cfg = compose("export", [f"ckpt={ckpt}", "formats=[pt2]"])
+    summary = run_export(cfg, tmp_path / "out")
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == summary
+    assert (tmp_path / "out" / "pppnet.pt2").is_file()
+    assert set(summary["max_abs_diff"]["pt2"]) == set(output_names(net))
+    assert max(summary["max_abs_diff"]["pt2"].values()) <= 1e-5
