@@ -12,6 +12,8 @@ defaults:
   - trainer: cpu
   - optim: adam        # adam (paper: lr 1e-4) | adamw; or any torch optimizer via optim._target_
   - scheduler: step    # step (paper: halved every 50 epochs) | cosine | flat_cosine
+  - logger: csv        # csv | tensorboard | mlflow | wandb | none (each a _target_ config)
+  - callbacks: none    # none | lr_monitor | early_stopping | default, or a list [lr_monitor,early_stopping]
   - _self_
   - experiment: null
 
@@ -24,7 +26,6 @@ checkpoint:
   mode: max
   save_top_k: 1
   save_last: true
-logger: csv            # csv | tensorboard | none
 resume: null           # checkpoint path to resume from exactly (step, optimizer, scheduler, loops)
 eval_after_fit: true   # evaluate the best checkpoint on the test split and write the report
 eval:

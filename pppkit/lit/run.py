@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import logging
 import warnings
@@ -13,6 +14,7 @@ from typing import Any
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import Callback, ModelCheckpoint
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
@@ -25,7 +27,10 @@ from pppkit.lit.report import primary_score, write_report
 __all__ = [
     "EvalOutcome",
     "FinalCheckpoint",
+    "LOGGER_REQUIREMENTS",
     "TrainOutcome",
+    "build_callbacks",
+    "build_logger",
     "data_config_from_run",
     "evaluate_net",
     "make_trainer",
@@ -90,7 +95,9 @@ def make_trainer(
     Returns ``(trainer, best, last)``: ``best`` keeps ``checkpoints/best.ckpt`` (top-k of
     ``cfg.checkpoint.monitor``; None when ``monitor`` is null), ``last`` rewrites
     ``checkpoints/last.ckpt`` at every training-epoch end (its own callback: Lightning's
-    ``save_last`` only refreshes ``last`` when a top-k checkpoint was saved).
+    ``save_last`` only refreshes ``last`` when a top-k checkpoint was saved). The logger
+    (``cfg.logger``) and extra callbacks (``cfg.callbacks``) are instantiated from their
+    ``_target_`` configs (:func:`build_logger`, :func:`build_callbacks`).
     """
     ck = cfg.checkpoint
     if ck.monitor is not None and not str(ck.monitor).startswith("val/"):
@@ -105,23 +112,66 @@ def make_trainer(
     last = None
     if ck.save_last:
         last = ModelCheckpoint(filename="last", monitor=None, save_top_k=1, save_on_train_epoch_end=True, **common)
-    logger: Any = False
-    if cfg.logger == "csv":
-        logger = L.pytorch.loggers.CSVLogger(run_dir, name="logs", version="")
-    elif cfg.logger == "tensorboard":
-        logger = L.pytorch.loggers.TensorBoardLogger(run_dir, name="logs", version="")
-    elif cfg.logger not in (None, "none", False):
-        raise ValueError(f"logger must be csv, tensorboard or none, got {cfg.logger!r}")
     checkpoints: list[Callback] = [c for c in (best, last) if c is not None]
     if last is not None:
         checkpoints.append(FinalCheckpoint(run_dir / "checkpoints" / "last.ckpt"))
     trainer = L.Trainer(
         **plain(cfg.trainer),
         default_root_dir=str(run_dir),
-        logger=logger,
-        callbacks=[*checkpoints, *callbacks],
+        logger=build_logger(cfg.get("logger"), run_dir),
+        callbacks=[*checkpoints, *build_callbacks(cfg.get("callbacks")), *callbacks],
     )
     return trainer, best, last
+
+
+#: Logger class name -> (module it needs, how to install it): a missing one fails before instantiation, by name.
+LOGGER_REQUIREMENTS: dict[str, tuple[tuple[str, ...], str]] = {
+    "TensorBoardLogger": (("tensorboard", "tensorboardX"), "pip install 'pppkit[tensorboard]'"),
+    "MLFlowLogger": (("mlflow",), "pip install mlflow"),
+    "WandbLogger": (("wandb",), "pip install wandb"),
+}
+
+
+def build_logger(logger_cfg: Mapping[str, Any] | None, run_dir: Path) -> Any:
+    """A Lightning logger from its ``_target_`` config (``conf/logger``), writing under ``run_dir``.
+
+    ``save_dir`` defaults to ``run_dir``; an empty or missing config (``logger=none``) gives no
+    logger (``False``).
+
+    Raises:
+        ModuleNotFoundError: the logger's package is not installed (the message says what to install).
+        ValueError: the config has no ``_target_``.
+    """
+    if not logger_cfg:
+        return False
+    if "_target_" not in logger_cfg:
+        raise ValueError(f"logger: a logger config needs a _target_ (conf/logger/*.yaml), got keys {sorted(logger_cfg)}")
+    target = str(logger_cfg["_target_"])
+    modules, remedy = LOGGER_REQUIREMENTS.get(target.rsplit(".", 1)[-1], ((), ""))
+    if modules and not any(importlib.util.find_spec(m) is not None for m in modules):
+        raise ModuleNotFoundError(f"logger {target} needs the {modules[0]!r} package, which is not installed: {remedy}")
+    save_dir = logger_cfg.get("save_dir")
+    return instantiate(logger_cfg, save_dir=str(run_dir if save_dir is None else save_dir))
+
+
+def build_callbacks(callbacks_cfg: Mapping[str, Any] | None) -> list[Callback]:
+    """Lightning callbacks from a mapping name -> ``_target_`` config (``conf/callbacks``); entries set to null are skipped.
+
+    Example:
+        >>> [type(c).__name__ for c in build_callbacks({"lr": {"_target_": "lightning.pytorch.callbacks.LearningRateMonitor"}})]
+        ['LearningRateMonitor']
+    """
+    built: list[Callback] = []
+    for name, spec in (callbacks_cfg or {}).items():
+        if spec is None:
+            continue
+        if "_target_" not in spec:
+            raise ValueError(f"callbacks.{name}: a callback config needs a _target_, got keys {sorted(spec)}")
+        callback = instantiate(spec)
+        if not isinstance(callback, Callback):
+            raise TypeError(f"callbacks.{name}: {spec['_target_']} is not a Lightning Callback")
+        built.append(callback)
+    return built
 
 
 def _existing(path: str, fallback: Path) -> Path | None:

@@ -1,0 +1,1 @@
+# No logger (nothing under <run>/logs, no learning curve).
