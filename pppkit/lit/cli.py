@@ -35,17 +35,28 @@ def _run_dir() -> Path:
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
 def train(cfg: DictConfig) -> float | None:
     """Train PPP-Net (``conf/train.yaml``); returns the best monitored metric (for sweepers)."""
-    from pppkit.lit.run import run_train
+    from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
-    return run_train(cfg, _run_dir()).best_score
+    from pppkit.lit.run import run_train
+    from pppkit.lit.summary import route_lightning_logs_to_root, train_summary
+
+    route_lightning_logs_to_root()
+    outcome = run_train(cfg, _run_dir())
+    if rank_zero_only.rank == 0:  # one summary, not one per DDP process
+        print(train_summary(outcome))
+    return outcome.best_score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
 def evaluate(cfg: DictConfig) -> float | None:
     """Evaluate a checkpoint (``conf/eval.yaml``); returns the primary solver's mean ADD(-S) recall at 0.1 d."""
     from pppkit.lit.run import run_eval
+    from pppkit.lit.summary import eval_summary, route_lightning_logs_to_root
 
-    return run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task)).score
+    route_lightning_logs_to_root()
+    outcome = run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task))
+    print(eval_summary(outcome))
+    return outcome.score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="render")

@@ -16,8 +16,8 @@ from tqdm.auto import tqdm
 
 from pppkit.io import bop_results_filename, bop_rows, write_bop_results
 from pppkit.lit.inference import METHODS, STAGES, RoiPrediction, predict_rois
-from pppkit.lit.pictures import draw_box_overlay, normals_to_rgb, save_overlays, save_sheet, to_display
-from pppkit.metrics import PoseEvaluator
+from pppkit.lit.pictures import draw_box_overlay, normals_to_rgb, overlay_title, save_overlays, save_sheet, to_display
+from pppkit.metrics import PoseEvaluator, add_or_adds
 
 __all__ = ["EvalResult", "evaluate", "move_batch"]
 
@@ -180,14 +180,23 @@ def evaluate(
         if pred.output.normals is not None:
             evaluator.update_normals(batch["obj_id"], pred.output.normals, batch["normals"], batch["mask"])
         res = pred.poses[primary]
+        shown = min(B, max(overlays - len(overlay_images), 0))
+        if shown:
+            errors = add_or_adds(
+                res.R[:shown], res.t[:shown], batch["R"][:shown], batch["t"][:shown], batch["points"][:shown], batch["symmetric"][:shown]
+            )
         for i in range(B):
-            label = f"obj {int(batch['obj_id'][i])} im {int(_ids(batch, 'im_id', B)[i])}"
-            if len(overlay_images) < overlays:
+            obj_id = int(batch["obj_id"][i])
+            name = (object_names or {}).get(obj_id, f"obj {obj_id}")
+            label = f"{name} im {int(_ids(batch, 'im_id', B)[i])}"
+            if i < shown:
                 image = to_display(batch["quad"][i].mean(0))
                 overlay_images.append(
                     draw_box_overlay(image, batch["K_roi"][i], batch["extents"][i], batch["R"][i], batch["t"][i], res.R[i], res.t[i])
                 )
-                overlay_labels.append(label)
+                overlay_labels.append(
+                    overlay_title(name, int(_ids(batch, "im_id", B)[i]), float(errors[i]), float(batch["diameter"][i]))
+                )
             if len(sheet_rows) < sheet:
                 sheet_rows.append(_sheet_row(batch, pred, i))
                 sheet_labels.append(label)

@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["box_corners", "project_box", "draw_box_overlay", "to_display", "normals_to_rgb", "save_overlays", "save_sheet"]
+__all__ = [
+    "SHEET_COLOUR_BARS",
+    "box_corners",
+    "draw_box_overlay",
+    "grid_figure",
+    "normals_to_rgb",
+    "overlay_title",
+    "project_box",
+    "save_overlays",
+    "save_sheet",
+    "to_display",
+]
 
 # Box edges as index pairs into the corners of :func:`box_corners`.
 _EDGES = ((0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (2, 6), (3, 7))
@@ -121,17 +134,39 @@ def draw_box_overlay(image: np.ndarray, K: Tensor, extents: Tensor, R_gt: Tensor
     return out
 
 
-def _save_grid(
-    path: Path, tiles: Sequence[Sequence[np.ndarray]], column_titles: Sequence[str] | None, tile_titles: Sequence[Sequence[str]] | None = None,
+#: Scalar columns of the sheet that get a colour bar: column index -> (colour map, min, max, label).
+SheetColourBars = dict[int, tuple[str, float, float, str]]
+
+
+def grid_figure(
+    tiles: Sequence[Sequence[np.ndarray]],
+    column_titles: Sequence[str] | None = None,
+    tile_titles: Sequence[Sequence[str]] | None = None,
     row_labels: Sequence[str] | None = None,
-) -> None:
+    colour_bars: SheetColourBars | None = None,
+) -> Any:
+    """A matplotlib figure of image tiles (rows of RGB arrays), titled, with colour bars under chosen columns.
+
+    Args:
+        tiles: rows of ``(H, W, 3)`` uint8 images (rows may be shorter than the longest).
+        column_titles: a title above each column of the first row.
+        tile_titles: a title above each tile (one list per row).
+        row_labels: a label left of each row.
+        colour_bars: column index → ``(colour map name, vmin, vmax, label)``: a horizontal colour
+            bar under that column saying what the colours of a scalar map mean.
+
+    Returns:
+        ``matplotlib.figure.Figure`` (the caller saves and closes it).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
 
     rows, cols = len(tiles), max(len(r) for r in tiles)
-    fig, axes = plt.subplots(rows, cols, figsize=(1.9 * cols, 1.9 * rows + 0.3), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(1.9 * cols, 1.9 * rows + 0.3 + (0.5 if colour_bars else 0.0)), squeeze=False)
     for i, row in enumerate(tiles):
         for j in range(cols):
             ax = axes[i][j]
@@ -148,26 +183,53 @@ def _save_grid(
             if row_labels is not None and j == 0:
                 ax.set_ylabel(row_labels[i], fontsize=7)
     fig.tight_layout()
+    for j, (cmap, vmin, vmax, label) in (colour_bars or {}).items():
+        bar = fig.colorbar(
+            ScalarMappable(Normalize(vmin, vmax), cmap), ax=axes[-1][j], location="bottom", fraction=0.08, pad=0.04
+        )
+        bar.set_label(label, fontsize=7)
+        bar.ax.tick_params(labelsize=6)
+    return fig
+
+
+def _save_figure(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
+
+
+def overlay_title(name: str, image_id: int, error: float, diameter: float) -> str:
+    """Title of one box overlay: the object, its image and its ADD(-S) error (mm and fraction of the diameter).
+
+    Example:
+        >>> overlay_title("cup", 12, 0.0042, 0.084)
+        'cup im 12\\nADD(-S) 4.2 mm (0.05 d)'
+        >>> overlay_title("cup", 12, float("nan"), 0.084)
+        'cup im 12\\nno pose'
+    """
+    head = f"{name} im {int(image_id)}"
+    if not math.isfinite(error):
+        return f"{head}\nno pose"
+    return f"{head}\nADD(-S) {1e3 * error:.1f} mm ({error / diameter:.2f} d)"
 
 
 def save_overlays(path: str | Path, images: Sequence[np.ndarray], labels: Sequence[str] | None = None, cols: int = 4) -> Path:
     """Save box overlays (from :func:`draw_box_overlay`) as one PNG grid, ``labels`` above each; returns the path."""
-    path = Path(path)
     labels = list(labels) if labels is not None else [""] * len(images)
     rows = [list(images[i : i + cols]) for i in range(0, len(images), cols)]
     titles = [labels[i : i + cols] for i in range(0, len(images), cols)]
-    _save_grid(path, rows, None, titles)
-    return path
+    return _save_figure(grid_figure(rows, tile_titles=titles), Path(path))
 
 
 SHEET_COLUMNS = ("input (S0/2)", "DOLP", "AOLP", "prior N_d", "prior N_s1", "pred normals", "GT normals", "pred NOCS", "GT NOCS")
+#: The sheet's scalar maps and their colour maps: DOLP in [0, 1] (viridis), AOLP in [0, π) (hsv, cyclic).
+SHEET_COLOUR_BARS: SheetColourBars = {1: ("viridis", 0.0, 1.0, "DOLP"), 2: ("hsv", 0.0, math.pi, "AOLP (rad)")}
 
 
 def save_sheet(path: str | Path, rows: Sequence[Sequence[np.ndarray]], labels: Sequence[str] | None = None) -> Path:
-    """Save the input / priors / predicted vs GT normals and NOCS sheet (columns :data:`SHEET_COLUMNS`)."""
-    path = Path(path)
-    _save_grid(path, rows, SHEET_COLUMNS, row_labels=labels)
-    return path
+    """Save the input / priors / predicted vs GT normals and NOCS sheet (columns :data:`SHEET_COLUMNS`,
+    colour bars :data:`SHEET_COLOUR_BARS`)."""
+    return _save_figure(grid_figure(rows, SHEET_COLUMNS, row_labels=labels, colour_bars=SHEET_COLOUR_BARS), Path(path))

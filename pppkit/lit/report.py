@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -124,7 +125,8 @@ def write_report(out_dir: str | Path, result: EvalResult, info: Mapping[str, Any
     report = build_report(result, info)
     methods = list(result.metrics["methods"])
     facts = "\n".join(f"- {k}: `{v}`" for k, v in info.items())
-    pictures = [f"- {k}: `{v}`" for k, v in result.files.items()]
+    listed = [f"- {k}: `{_relative(v, out)}`" for k, v in result.files.items()]
+    pictures = [f"![{k}]({_relative(v, out)})" for k, v in result.files.items() if Path(v).suffix.lower() == ".png"]
     md = [
         "# PPP-Net evaluation report",
         "",
@@ -148,9 +150,12 @@ def write_report(out_dir: str | Path, result: EvalResult, info: Mapping[str, Any
         "",
         _timing_table(result.timing_ms),
         "",
+        "## Pictures",
+        "",
+        *(f"{p}\n" for p in pictures),
         "## Files",
         "",
-        *pictures,
+        *listed,
         "",
         "## All figures (PoseEvaluator)",
         "",
@@ -160,6 +165,11 @@ def write_report(out_dir: str | Path, result: EvalResult, info: Mapping[str, Any
     paths["report_md"].write_text("\n".join(md), encoding="utf-8")
     paths["report_json"].write_text(json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8")
     return report, paths
+
+
+def _relative(path: str | Path, start: Path) -> str:
+    """``path`` relative to ``start`` with forward slashes (Markdown links that survive moving the run directory)."""
+    return Path(os.path.relpath(Path(path).resolve(), start.resolve())).as_posix()
 
 
 def _json_default(value: Any) -> Any:

@@ -155,3 +155,33 @@ def test_eval_command_line_on_a_run_needs_no_data_overrides(trained, tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["info"]["num_rois"] == _test_frames(root)  # the smoke run's test split, not the default dataset
     assert _without_times(report["metrics"]) == _without_times(out.eval.report["metrics"])
+
+
+def test_report_embeds_its_pictures_with_relative_links(trained):
+    import re
+    from pathlib import Path
+
+    _, _, out = trained
+    md_path = out.eval.files["report_md"]
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md_path.read_text())
+    assert {"pictures/overlays_patch.png", "pictures/sheet.png"} <= set(links), links
+    for link in links:
+        assert not Path(link).is_absolute() and (md_path.parent / link).is_file(), link
+
+
+def test_overlay_titles_name_the_object_and_its_error(trained, tmp_path, monkeypatch):
+    from pppkit.lit import evaluation
+
+    root, data, out = trained
+    seen = {}
+
+    def capture(path, images, labels=None, cols=4):
+        seen["labels"] = list(labels)
+        return path
+
+    monkeypatch.setattr(evaluation, "save_overlays", capture)
+    run_eval(compose("eval", [f"ckpt={out.best_ckpt}", *data, "eval.sheet=0", "eval.overlays=2"]), tmp_path)
+    assert len(seen["labels"]) == 2
+    for label in seen["labels"]:
+        assert label.startswith("can im "), label
+        assert ("ADD(-S)" in label and " mm (" in label and " d)" in label) or "no pose" in label, label
