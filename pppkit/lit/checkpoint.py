@@ -48,7 +48,8 @@ def net_from_checkpoint(ckpt: Mapping[str, Any]) -> PPPNet:
     Returns:
         :class:`~pppkit.models.PPPNet` in eval mode.
     """
-    net = PPPNet(**ckpt["hyper_parameters"]["model"])
+    # the trained weights come from the state dict: the pretrained file (maybe absent here) is not read again
+    net = PPPNet(**{**ckpt["hyper_parameters"]["model"], "encoder_weights": None})
     state = {k[len(NET_PREFIX) :]: v for k, v in ckpt["state_dict"].items() if k.startswith(NET_PREFIX)}
     net.load_state_dict(state, strict=True)
     return net.eval()

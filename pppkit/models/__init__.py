@@ -11,6 +11,8 @@ from pppkit.models.encoder import (
     BasicBlock,
     ResNetEncoder,
     adapt_input_conv,
+    load_pretrained_encoder,
+    read_encoder_weights,
 )
 from pppkit.models.export import (
     INPUT_NAMES,
@@ -57,7 +59,9 @@ __all__ = [
     "example_inputs",
     "export_onnx",
     "export_program",
+    "load_pretrained_encoder",
     "max_abs_differences",
     "onnx_session",
     "output_names",
+    "read_encoder_weights",
 ]

@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import re
 from collections import OrderedDict
+from collections.abc import Mapping
+from pathlib import Path
 
-import torch  # noqa: F401  (the doctests use it)
+import torch
 from torch import Tensor, nn
 
-__all__ = ["RESNET_LAYERS", "BasicBlock", "ResNetEncoder", "adapt_input_conv"]
+__all__ = [
+    "RESNET_LAYERS",
+    "BasicBlock",
+    "ResNetEncoder",
+    "adapt_input_conv",
+    "load_pretrained_encoder",
+    "read_encoder_weights",
+]
 
 #: Number of BasicBlocks per stage (He et al. 2016, Table 1).
 RESNET_LAYERS: dict[int, tuple[int, int, int, int]] = {18: (2, 2, 2, 2), 34: (3, 4, 6, 3)}
@@ -157,3 +167,83 @@ def adapt_input_conv(state_dict: dict[str, Tensor], in_channels: int, key: str =
     mean = weight.mean(dim=1, keepdim=True)
     out[key] = mean.expand(-1, in_channels, -1, -1) * (weight.shape[1] / in_channels)
     return out
+
+
+def _blocks_per_stage(state_dict: Mapping[str, Tensor]) -> tuple[int, ...]:
+    """Blocks of each of the four stages that a ResNet state_dict holds (0 for a missing stage)."""
+    counts = [0, 0, 0, 0]
+    for name in state_dict:
+        match = re.match(r"layer([1-4])\.(\d+)\.", name)
+        if match:
+            stage = int(match.group(1)) - 1
+            counts[stage] = max(counts[stage], int(match.group(2)) + 1)
+    return tuple(counts)
+
+
+def load_pretrained_encoder(encoder: ResNetEncoder, state_dict: Mapping[str, Tensor], source: str = "state_dict") -> None:
+    """Load a torchvision ResNet-18/34 ``state_dict`` into ``encoder`` (in place), all keys checked.
+
+    The first convolution is adapted to the encoder's input channels with :func:`adapt_input_conv`
+    where they differ from the checkpoint's; the classifier (``fc.*``) is dropped. Anything else
+    must match exactly: the depth, every key and every shape.
+
+    Args:
+        encoder: the encoder to fill.
+        state_dict: ``torchvision.models.resnet18/34(...).state_dict()`` (plain names, no prefix).
+        source: how to name the weights in error messages (e.g. the file).
+
+    Raises:
+        ValueError: another depth, missing or unexpected keys, or a shape mismatch (the message
+            names them).
+
+    Example:
+        >>> tv = ResNetEncoder(18, 3).state_dict()   # stands in for torchvision's resnet18 weights
+        >>> enc = ResNetEncoder(18, in_channels=16)
+        >>> load_pretrained_encoder(enc, tv)
+        >>> torch.equal(enc.layer4[1].conv2.weight, tv["layer4.1.conv2.weight"])
+        True
+    """
+    if not isinstance(state_dict, Mapping) or not all(isinstance(v, Tensor) for v in state_dict.values()):
+        raise ValueError(f"{source}: expected a state_dict (parameter name -> tensor)")
+    blocks = _blocks_per_stage(state_dict)
+    depth = next((d for d, layers in RESNET_LAYERS.items() if layers == blocks), None)
+    if depth is not None and depth != encoder.depth:
+        raise ValueError(f"{source}: holds a ResNet-{depth}, the encoder is a ResNet-{encoder.depth} (set model.encoder_depth={depth})")
+    own = encoder.state_dict()
+    weights = {k: v for k, v in state_dict.items() if not k.startswith("fc.")}
+    missing = sorted(set(own) - set(weights))
+    unexpected = sorted(set(weights) - set(own))
+    if missing or unexpected:
+        hint = " (a prefixed or wrapped checkpoint? save torchvision's model.state_dict())" if missing and unexpected else ""
+        raise ValueError(
+            f"{source}: not a torchvision ResNet-{encoder.depth} state_dict: {len(missing)} missing keys {missing[:4]}, "
+            f"{len(unexpected)} unexpected keys {unexpected[:4]}{hint}"
+        )
+    if weights["conv1.weight"].ndim == 4 and weights["conv1.weight"].shape[1] != encoder.in_channels:
+        weights = adapt_input_conv(weights, encoder.in_channels)
+    wrong = [f"{k} {tuple(v.shape)} vs {tuple(own[k].shape)}" for k, v in weights.items() if v.shape != own[k].shape]
+    if wrong:
+        raise ValueError(f"{source}: shapes differ from the encoder's: {wrong[:4]}")
+    encoder.load_state_dict(weights, strict=True)
+
+
+def read_encoder_weights(path: str | Path) -> dict[str, Tensor]:
+    """Read a saved torchvision ResNet ``state_dict`` (``torch.save(model.state_dict(), path)``) safely.
+
+    Args:
+        path: the file (loaded with ``torch.load(weights_only=True)``).
+
+    Returns:
+        The state_dict.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: the file holds something else than a state_dict.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"encoder_weights: no file {path}")
+    loaded = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(loaded, Mapping) or not all(isinstance(v, Tensor) for v in loaded.values()):
+        raise ValueError(f"encoder_weights: {path} does not hold a state_dict (name -> tensor); save model.state_dict()")
+    return dict(loaded)

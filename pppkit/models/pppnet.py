@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import torch
 from torch import Tensor, nn
 
 from pppkit.models.decoder import GeometryHeads, GeometryMaps, SkipDecoder
-from pppkit.models.encoder import ResNetEncoder
+from pppkit.models.encoder import ResNetEncoder, load_pretrained_encoder, read_encoder_weights
 from pppkit.models.fusion import PolarFusion, PriorFusion, encode_aolp
 from pppkit.pnp import PatchPnP, PatchPnPOutput
 from pppkit.polar import PolarPriors, PolarPriorsResult, view_directions
@@ -118,6 +119,10 @@ class PPPNet(nn.Module):
         image_channels: colour channels C of the quadruplet (3 RGB, 1 mono).
         fusion_channels: channels of each fusion branch and of the fused encoder inputs.
         priors: keyword arguments of :class:`~pppkit.polar.PolarPriors`.
+        encoder_weights: a file holding a torchvision ResNet-18/34 ``state_dict`` (ImageNet, as the
+            paper initialises): loaded into every encoder, the first convolution adapted to each
+            encoder's input channels (:func:`~pppkit.models.load_pretrained_encoder`). None: random
+            initialisation. Only construction reads it; a checkpoint carries the trained weights.
         channels_last: keep the 4-D weights, and so the activations and gradients of every
             convolution, in the channels-last (NHWC) layout. oneDNN's CPU convolutions compute in
             NHWC or blocked layouts: in NCHW every convolution reorders its input, output and
@@ -153,6 +158,7 @@ class PPPNet(nn.Module):
         fusion_channels: int = 16,
         priors: dict[str, Any] | None = None,
         channels_last: bool = False,
+        encoder_weights: str | Path | None = None,
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
@@ -183,6 +189,11 @@ class PPPNet(nn.Module):
             if spec.priors:
                 self.fusions["physical"] = PriorFusion(fusion_channels, fusion_channels)
                 self.encoders["physical"] = ResNetEncoder(encoder_depth, fusion_channels)
+
+        if encoder_weights is not None:
+            pretrained = read_encoder_weights(encoder_weights)
+            for encoder in self.encoders.values():
+                load_pretrained_encoder(encoder, pretrained, source=str(encoder_weights))
 
         channels = [encoder.channels for encoder in self.encoders.values()]
         self.decoder = SkipDecoder(channels, in_size, out_size, decoder_width)

@@ -10,4 +10,5 @@ fusion: dual           # dual (two encoders, authors' design) | concat (one enco
 coord_channels: 2      # 2D coordinate map channels fed to Patch-PnP
 patch_pnp: null        # extra PatchPnP kwargs (hidden, num_convs, fc_dims, norm, ...); null = defaults
 priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true}
+encoder_weights: null  # torchvision ResNet-18/34 state_dict file (ImageNet) for both encoders; null = random init
 channels_last: true    # NHWC weights/activations: no NCHW<->blocked reorders around each CPU convolution (same values)
