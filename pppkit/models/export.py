@@ -147,8 +147,6 @@ def _prepare(net: PPPNet, inputs: Mapping[str, Tensor] | None) -> tuple[PoseGrap
     if args[0].shape[0] < 2:
         # a batch of 1 specialises the batch dimension to the constant 1 in the traced graph
         raise ValueError(f"inputs: export needs a batch of at least 2 ROIs, got {args[0].shape[0]}")
-    if not bool((args[INPUT_NAMES.index("eta")] > 1).all()):
-        raise ValueError("inputs['eta'] must be > 1 everywhere")
     # A copy in the contiguous (NCHW) layout: graph formats carry no memory format, and the user's net stays as it is.
     graph = PoseGraph(_contiguous_copy(net)).eval()
     with torch.no_grad():
@@ -244,18 +242,20 @@ def max_abs_differences(net: PPPNet, outputs: Sequence[Any], inputs: Mapping[str
     """Max abs difference of each graph output against eager PyTorch on the same inputs.
 
     Args:
-        net: the network the graph was exported from.
+        net: the network the graph was exported from, in eval mode.
         outputs: the graph's outputs in the order of :func:`output_names` (tensors or numpy arrays).
         inputs: the inputs they were computed from (:data:`INPUT_NAMES` → tensors).
 
     Returns:
         output name → max abs difference (NaN where the shapes differ).
     """
+    if net.training:
+        raise ValueError("net must be in eval mode (the graphs were exported in eval mode): call net.eval()")
     names = output_names(net)
     if len(outputs) != len(names):
         raise ValueError(f"outputs: expected {len(names)} ({list(names)}), got {len(outputs)}")
     with torch.no_grad():
-        reference = PoseGraph(net).eval()(*(inputs[k] for k in INPUT_NAMES))
+        reference = PoseGraph(net)(*(inputs[k] for k in INPUT_NAMES))
     diffs = {}
     for name, got, want in zip(names, outputs, reference):
         got = torch.as_tensor(got)

@@ -125,6 +125,8 @@ def test_export_refuses_bad_examples():
         export_onnx(net, "unused.onnx", inputs, opset=17)
     with pytest.raises(TypeError, match="PPPNet"):
         PoseGraph(nn.Linear(2, 2))
+    with pytest.raises(ValueError, match="eval mode"):
+        max_abs_differences(net, [], inputs)  # net is in training mode
 
 
 def test_pose_graph_matches_predictor_path():

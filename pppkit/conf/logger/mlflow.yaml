@@ -1,4 +1,4 @@
-# MLflow tracking (needs: pip install mlflow). Without tracking_uri the runs go to <run>/mlruns.
+# MLflow tracking (needs: pip install mlflow). Without tracking_uri: a file store in the run directory.
 _target_: lightning.pytorch.loggers.MLFlowLogger
 experiment_name: pppkit
 run_name: null
