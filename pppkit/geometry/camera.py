@@ -26,11 +26,13 @@ def inverse_3x3(M: Tensor) -> Tensor:
         Inverses of shape :math:`(*, 3, 3)`, same dtype and device.
 
     Example:
-        >>> K = torch.tensor([[500.0, 0.0, 320.0], [0.0, 400.0, 240.0], [0.0, 0.0, 1.0]])
-        >>> inverse_3x3(K) @ K
-        tensor([[1., 0., 0.],
-                [0., 1., 0.],
-                [0., 0., 1.]])
+        >>> K = torch.tensor([[500.0, 0.0, 320.0], [0.0, 400.0, 240.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+        >>> inverse_3x3(K)
+        tensor([[ 0.0020,  0.0000, -0.6400],
+                [ 0.0000,  0.0025, -0.6000],
+                [ 0.0000,  0.0000,  1.0000]], dtype=torch.float64)
+        >>> torch.allclose(inverse_3x3(K) @ K, torch.eye(3, dtype=torch.float64))
+        True
     """
     check_shape(M, "M", (3, 3), leading=True)
     check_floating(M, "M")

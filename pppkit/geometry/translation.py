@@ -76,7 +76,7 @@ def site_decode(site: Tensor, K: Tensor, roi_center: Tensor, roi_size: Tensor, o
     Example:
         >>> K = torch.tensor([[[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]]])
         >>> site = torch.tensor([[0.15625, -0.078125, 2.0]])
-        >>> site_decode(site, K, torch.tensor([[300.0, 250.0]]), torch.tensor([128.0]), 64)
+        >>> site_decode(site, K, torch.tensor([[300.0, 250.0]]), torch.tensor([128.0]), 64).round(decimals=6)
         tensor([[0., 0., 1.]])
     """
     check_shape(site, "site", ("B", 3))
