@@ -13,8 +13,8 @@ from typing import Any
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from hydra.utils import instantiate
+from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
@@ -144,6 +144,8 @@ def build_logger(logger_cfg: Mapping[str, Any] | None, run_dir: Path) -> Any:
     """
     if not logger_cfg:
         return False
+    if not isinstance(logger_cfg, Mapping):
+        raise ValueError(f"logger: expected a logger config (choose one with logger=csv|tensorboard|mlflow|wandb|none), got {logger_cfg!r}")
     if "_target_" not in logger_cfg:
         raise ValueError(f"logger: a logger config needs a _target_ (conf/logger/*.yaml), got keys {sorted(logger_cfg)}")
     target = str(logger_cfg["_target_"])

@@ -71,6 +71,8 @@ def test_logger_group_instantiates_under_the_run_dir(tmp_path):
     assert build_logger(_two_steps("none", "none").get("logger"), tmp_path) is False
     with pytest.raises(ValueError, match="needs a _target_"):
         build_logger({"name": "logs"}, tmp_path)
+    with pytest.raises(ValueError, match="expected a logger config"):
+        build_logger("csv", tmp_path)  # the old string form
 
 
 @pytest.mark.parametrize(("logger", "package"), [("mlflow", "mlflow"), ("wandb", "wandb"), ("tensorboard", "tensorboard")])
