@@ -6,6 +6,7 @@ import torch
 from torch import Tensor
 
 from pppkit.geometry._checks import check_batch, check_positive_int, check_shape
+from pppkit.geometry.camera import inverse_3x3
 
 __all__ = ["site_encode", "site_decode"]
 
@@ -75,7 +76,7 @@ def site_decode(site: Tensor, K: Tensor, roi_center: Tensor, roi_size: Tensor, o
     Example:
         >>> K = torch.tensor([[[500.0, 0.0, 320.0], [0.0, 500.0, 240.0], [0.0, 0.0, 1.0]]])
         >>> site = torch.tensor([[0.15625, -0.078125, 2.0]])
-        >>> site_decode(site, K, torch.tensor([[300.0, 250.0]]), torch.tensor([128.0]), 64)
+        >>> site_decode(site, K, torch.tensor([[300.0, 250.0]]), torch.tensor([128.0]), 64).round(decimals=6)
         tensor([[0., 0., 1.]])
     """
     check_shape(site, "site", ("B", 3))
@@ -84,5 +85,5 @@ def site_decode(site: Tensor, K: Tensor, roi_center: Tensor, roi_size: Tensor, o
     o = roi_center + site[:, :2] * roi_size[:, None]
     t_z = site[:, 2] * (out_size / roi_size)
     o_h = torch.cat((o, torch.ones_like(o[:, :1])), dim=1)
-    ray = torch.linalg.solve(K, o_h[:, :, None])[:, :, 0]
+    ray = (inverse_3x3(K) @ o_h[:, :, None])[:, :, 0]
     return ray * (t_z[:, None] / ray[:, 2:3])

@@ -1,4 +1,4 @@
-"""Hydra entry points: ``pppkit-train``, ``pppkit-eval``, ``pppkit-render``.
+"""Hydra entry points: ``pppkit-train``, ``pppkit-eval``, ``pppkit-render``, ``pppkit-export``.
 
 The configs live inside the package (``pppkit/conf``, found as ``pkg://pppkit.conf``), so the
 commands work the same from the repository and from an installed wheel. Add your own config
@@ -12,6 +12,7 @@ Examples (shell)::
     pppkit-train -m model=pppnet,rgb,polar_rgb data.objects=[cup],[can]
     pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt          # on the run's own data
     pppkit-eval ckpt=... data=layout data.root=/data/ppp data.objects=[cup]  # on other data
+    pppkit-export ckpt=outputs/train/<run>/checkpoints/best.ckpt        # pppnet.onnx + pppnet.pt2
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-__all__ = ["CONFIG_PATH", "train", "evaluate", "render"]
+__all__ = ["CONFIG_PATH", "train", "evaluate", "render", "export"]
 
 CONFIG_PATH = "pkg://pppkit.conf"
 
@@ -34,17 +35,28 @@ def _run_dir() -> Path:
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
 def train(cfg: DictConfig) -> float | None:
     """Train PPP-Net (``conf/train.yaml``); returns the best monitored metric (for sweepers)."""
-    from pppkit.lit.run import run_train
+    from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
-    return run_train(cfg, _run_dir()).best_score
+    from pppkit.lit.run import run_train
+    from pppkit.lit.summary import route_lightning_logs_to_root, train_summary
+
+    route_lightning_logs_to_root()
+    outcome = run_train(cfg, _run_dir())
+    if rank_zero_only.rank == 0:  # one summary, not one per DDP process
+        print(train_summary(outcome))
+    return outcome.best_score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
 def evaluate(cfg: DictConfig) -> float | None:
     """Evaluate a checkpoint (``conf/eval.yaml``); returns the primary solver's mean ADD(-S) recall at 0.1 d."""
     from pppkit.lit.run import run_eval
+    from pppkit.lit.summary import eval_summary, route_lightning_logs_to_root
 
-    return run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task)).score
+    route_lightning_logs_to_root()
+    outcome = run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task))
+    print(eval_summary(outcome))
+    return outcome.score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="render")
@@ -53,3 +65,11 @@ def render(cfg: DictConfig) -> None:
     from pppkit.lit.run import run_render
 
     run_render(cfg)
+
+
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="export")
+def export(cfg: DictConfig) -> None:
+    """Export a checkpoint as ONNX / ``torch.export`` graphs (``conf/export.yaml``)."""
+    from pppkit.lit.export import run_export
+
+    run_export(cfg, _run_dir())

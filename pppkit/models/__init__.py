@@ -11,6 +11,19 @@ from pppkit.models.encoder import (
     BasicBlock,
     ResNetEncoder,
     adapt_input_conv,
+    load_pretrained_encoder,
+    read_encoder_weights,
+)
+from pppkit.models.export import (
+    INPUT_NAMES,
+    ONNX_OPSET,
+    PoseGraph,
+    example_inputs,
+    export_onnx,
+    export_program,
+    max_abs_differences,
+    onnx_session,
+    output_names,
 )
 from pppkit.models.fusion import (
     ConvBNReLU,
@@ -23,7 +36,9 @@ from pppkit.models.pppnet import FUSIONS, MASK_ATTENTIONS, VARIANTS, PPPNet, PPP
 
 __all__ = [
     "FUSIONS",
+    "INPUT_NAMES",
     "MASK_ATTENTIONS",
+    "ONNX_OPSET",
     "RESNET_LAYERS",
     "VARIANTS",
     "BasicBlock",
@@ -33,6 +48,7 @@ __all__ = [
     "ModalityFusion",
     "PPPNet",
     "PPPNetOutput",
+    "PoseGraph",
     "PolarFusion",
     "PriorFusion",
     "ResNetEncoder",
@@ -41,4 +57,12 @@ __all__ = [
     "adapt_input_conv",
     "cpu_has_native_bf16",
     "encode_aolp",
+    "example_inputs",
+    "export_onnx",
+    "export_program",
+    "load_pretrained_encoder",
+    "max_abs_differences",
+    "onnx_session",
+    "output_names",
+    "read_encoder_weights",
 ]
