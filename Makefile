@@ -1,20 +1,26 @@
 # pppkit — two commands: `make demo` (the main job) and `make test` (the tests).
-# Each sets up .venv with pip on a fresh machine, then runs.
+# Each sets up .venv with pip on a fresh machine, then runs. The demo needs only the package's
+# own dependencies; tests, benchmarks and the export/tensorboard tests add the extras.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
+CORE := $(VENV)/.installed-core
 STAMP := $(VENV)/.installed
 
 .PHONY: demo demo-priors test test-all bench setup clean
 
-$(STAMP): pyproject.toml
+$(CORE): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -e .
+	touch $(CORE)
+
+$(STAMP): $(CORE) pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test,bench,export,tensorboard]'
 	touch $(STAMP)
 
 setup: $(STAMP)
 
-demo: $(STAMP)
+demo: $(CORE)
 	$(PY) -m pppkit.lit.demo
 
 test: $(STAMP)
@@ -29,5 +35,5 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache
 
-demo-priors: $(STAMP)
+demo-priors: $(CORE)
 	$(PY) examples/priors_demo.py

@@ -53,10 +53,19 @@ from pppkit.metrics import rotation_error
 from pppkit.models import cpu_has_native_bf16
 
 CONF = Path(pppkit.__file__).parent / "conf"
-PATCH = {"hidden": 64, "fc_dims": [256, 128], "num_groups": 16}
+
+
+def size_config(size: str, experiment: str | None = None) -> dict[str, Any]:
+    """A ``conf/model/size`` entry, with an experiment's ``model`` overrides applied (its network, not its variant)."""
+    cfg = OmegaConf.load(CONF / f"model/size/{size}.yaml")
+    if experiment is not None:
+        cfg = OmegaConf.merge(cfg, OmegaConf.load(CONF / f"experiment/{experiment}.yaml").get("model", {}))
+    return dict(OmegaConf.to_container(cfg))
+
+
 SIZES: dict[str, dict[str, Any]] = {
-    "demo": {"encoder_depth": 18, "in_size": 64, "out_size": 16, "decoder_width": 64, "patch_pnp": PATCH},
-    "cpu": {**OmegaConf.to_container(OmegaConf.load(CONF / "model/size/cpu.yaml"))},
+    "demo": size_config("small", "demo"),
+    "cpu": size_config("cpu"),
 }
 Batch = dict[str, Any]
 
