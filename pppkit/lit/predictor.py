@@ -234,6 +234,8 @@ class Predictor:
         *,
         pattern: str | None = None,
         scale: float | None = None,
+        bits: int | None = None,
+        align: str = "low",
     ) -> dict[str, Tensor]:
         """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
 
@@ -245,13 +247,13 @@ class Predictor:
         ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
 
         Args:
-            image, K, boxes, obj_ids, pattern, scale: as :meth:`__call__`.
+            image, K, boxes, obj_ids, pattern, scale, bits, align: as :meth:`__call__`.
 
         Returns:
             dict with ``dolp``, ``aolp`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
             :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool, ``s`` the output size.
         """
-        batch = self.make_batch(image_to_quad(image, pattern, scale=scale), K, boxes, obj_ids)
+        batch = self.make_batch(image_to_quad(image, pattern, scale=scale, bits=bits, align=align), K, boxes, obj_ids)
         out = predict_rois(self.net, batch, (), self.ransac).output
         quad, s = batch["quad"], self.out_size
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
