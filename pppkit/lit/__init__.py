@@ -29,6 +29,9 @@ _EXPORTS = {
     "CheckpointError": "pppkit.lit.checkpoint",
     "load_checkpoint": "pppkit.lit.checkpoint",
     "net_from_checkpoint": "pppkit.lit.checkpoint",
+    "teacher_fraction": "pppkit.lit.teacher",
+    "teacher_maps": "pppkit.lit.teacher",
+    "teacher_samples": "pppkit.lit.teacher",
 }
 
 __all__ = sorted(_EXPORTS)

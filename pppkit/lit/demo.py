@@ -146,7 +146,8 @@ def run_demo(
             f"({cfg.data.render.split:.0%} for training, {cfg.data.val_fraction:.0%} of those for validation), "
             f"poses: {scene.get('rotation', 'uniform')}, {len(before.result.poses[primary]['obj_id'])} test ROIs",
             f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
-            f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}",
+            f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}, "
+            f"lr factors {dict(cfg.get('lr_factors') or {})}, Patch-PnP teacher steps {cfg.get('teacher', {}).get('steps', 0)}",
             f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
             f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth} of width {cfg.model.get('encoder_width', 64)}, "
             f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder_width}, "

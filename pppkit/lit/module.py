@@ -12,6 +12,7 @@ from torch import Tensor
 
 from pppkit.lit.inference import METHODS, predict_rois
 from pppkit.lit.schedules import build_optimizer, build_scheduler
+from pppkit.lit.teacher import teacher_fraction, teacher_maps, teacher_samples
 from pppkit.losses import GeometryLoss, PoseLoss
 from pppkit.metrics import PoseEvaluator
 from pppkit.models import PPPNet
@@ -84,6 +85,13 @@ class PPPLitModule(L.LightningModule):
             with a ``total_steps`` argument get the fit's optimisation steps.
         loss: ``{"pose": PoseLoss kwargs, "geometry": GeometryLoss kwargs}``.
         pnp: ``primary`` solver, ``methods`` evaluated and ``ransac`` kwargs of ``dense_ransac_pnp``.
+        teacher: Patch-PnP teacher curriculum, ``{"steps": N}``: during the first N optimisation
+            steps a share ``1 − step / N`` of the samples shows Patch-PnP the ground-truth NOCS
+            and normals inside the mask (:mod:`pppkit.lit.teacher`); 0 (default, the paper) = off.
+        lr_factors: learning-rate factor per part of the network, ``{child of PPPNet: factor}``
+            (``pnp``, ``decoder``, ``heads``, ``encoders``, ``fusions``): each named part is its own
+            optimizer parameter group at ``factor × lr``, scheduled like the rest. Patch-PnP learns
+            best at a lower rate than the convolutional trunk (``{"pnp": 0.25}`` in the CPU demo).
         data: what the model is trained on, ``{"config": data config, "fingerprint": dataset
             fingerprint or None}`` (:func:`pppkit.lit.provenance.data_record`); ``pppkit-eval``
             evaluates on it by default. None: not recorded.
@@ -101,6 +109,8 @@ class PPPLitModule(L.LightningModule):
         loss: Mapping[str, Any] | None = None,
         pnp: Mapping[str, Any] | None = None,
         data: Mapping[str, Any] | None = None,
+        teacher: Mapping[str, Any] | None = None,
+        lr_factors: Mapping[str, float] | None = None,
     ) -> None:
         super().__init__()
         hp = plain(
@@ -112,6 +122,8 @@ class PPPLitModule(L.LightningModule):
                 "loss": {"pose": {}, "geometry": {}, **dict(loss or {})},
                 "pnp": {"primary": "patch", "methods": list(METHODS), "ransac": {}, **dict(pnp or {})},
                 "data": None if data is None else dict(data),
+                "teacher": {"steps": 0, **dict(teacher or {})},
+                "lr_factors": dict(lr_factors or {}),
             }
         )
         if hp["pnp"]["primary"] not in hp["pnp"]["methods"]:
@@ -139,7 +151,13 @@ class PPPLitModule(L.LightningModule):
         return pose_total + geo_total, terms
 
     def training_step(self, batch: Mapping[str, Tensor], batch_idx: int) -> Tensor:
-        out = self(batch)
+        fraction = teacher_fraction(self.global_step, int(self.hparams["teacher"]["steps"]))
+        if fraction > 0.0:
+            use = teacher_samples(batch["quad"].shape[0], fraction, seed=self.global_step)
+            out = self.net(batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"],
+                           pnp_maps=lambda maps: teacher_maps(maps, batch, use))
+        else:
+            out = self(batch)
         total, terms = self.compute_loss(out, batch)
         B = batch["quad"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=B)
@@ -181,8 +199,20 @@ class PPPLitModule(L.LightningModule):
         self.val_metrics.reset()
 
     # ------------------------------------------------------------------ optimisation
+    def parameter_groups(self) -> list[dict[str, Any]]:
+        """Optimizer parameter groups: the network's parts named in ``lr_factors`` at their factor × lr, the rest at lr."""
+        factors = self.hparams["lr_factors"]
+        children = dict(self.net.named_children())
+        unknown = sorted(set(factors) - set(children))
+        if unknown:
+            raise ValueError(f"lr_factors names {unknown}, not parts of PPPNet; its parts are {sorted(children)}")
+        lr = float(self.hparams["optim"]["lr"])
+        groups = [{"params": list(children[name].parameters()), "lr": lr * float(f)} for name, f in factors.items()]
+        rest = [p for name, child in children.items() if name not in factors for p in child.parameters()]
+        return [{"params": rest}, *groups]
+
     def configure_optimizers(self) -> dict[str, Any]:
-        optimizer = build_optimizer(self.hparams["optim"], self.parameters())
+        optimizer = build_optimizer(self.hparams["optim"], self.parameter_groups())
         total = int(self.trainer.estimated_stepping_batches) if self._trainer is not None else 1
         return {"optimizer": optimizer, "lr_scheduler": build_scheduler(self.hparams["scheduler"], optimizer, max(1, total))}
 

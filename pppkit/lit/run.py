@@ -207,7 +207,8 @@ def run_train(
     data = data_record(cfg.data, [str(o["name"]) for o in objects]) if from_config else None
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # right before the init: the demo rebuilds it
     module = PPPLitModule(
-        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp, data=data
+        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp, data=data,
+        teacher=cfg.get("teacher"), lr_factors=cfg.get("lr_factors"),
     )
     trainer, checkpoint, last_checkpoint = make_trainer(cfg, run_dir, callbacks)
     if trainer.is_global_zero:

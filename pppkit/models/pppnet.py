@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import torch
@@ -277,7 +278,14 @@ class PPPNet(nn.Module):
         return torch.cat([*parts, coords2d.to(maps.nocs.dtype)], dim=1)
 
     def forward(
-        self, quad: Tensor, eta: Tensor | float, coords2d: Tensor, extents: Tensor, K_roi: Tensor | None = None
+        self,
+        quad: Tensor,
+        eta: Tensor | float,
+        coords2d: Tensor,
+        extents: Tensor,
+        K_roi: Tensor | None = None,
+        *,
+        pnp_maps: Callable[[GeometryMaps], GeometryMaps] | None = None,
     ) -> PPPNetOutput:
         """Predict mask, normals, NOCS and the allocentric pose of each ROI.
 
@@ -287,6 +295,9 @@ class PPPNet(nn.Module):
             coords2d: :math:`(B, coord\\_channels, s, s)` 2D coordinate map.
             extents: :math:`(B, 3)` model extents in metres.
             K_roi: :math:`(B, 3, 3)` intrinsics of the ROI for perspective priors, or None.
+            pnp_maps: a function of the predicted maps whose result Patch-PnP sees instead of
+                them (training curricula that mix in ground truth, see
+                :func:`pppkit.lit.teacher_maps`); the returned dense maps stay the predicted ones.
 
         Returns:
             :class:`PPPNetOutput`.
@@ -294,7 +305,7 @@ class PPPNet(nn.Module):
         self._check_inputs(quad, eta, coords2d, extents, K_roi)
         _warn_if_emulated_bf16(quad.device)
         maps = self.decode(self.encode(quad, self.compute_priors(quad, eta, K_roi)))
-        pose = self.pnp(self.pnp_input(maps, coords2d), extents)
+        pose = self.pnp(self.pnp_input(maps if pnp_maps is None else pnp_maps(maps), coords2d), extents)
         return PPPNetOutput(maps.mask_logits, maps.normals, maps.nocs, pose.rot6d, pose.R_allo, pose.site)
 
     def infer(

@@ -8,11 +8,12 @@ All solvers return a :class:`PoseResult`; failures are flagged and carry NaN pos
 """
 
 from pppkit.pnp.dlt import dlt_pnp, gauss_newton_refine, reprojection_errors
-from pppkit.pnp.patch_pnp import PatchPnP, PatchPnPOutput
+from pppkit.pnp.patch_pnp import PATCH_COORDINATES, PatchPnP, PatchPnPOutput
 from pppkit.pnp.ransac import PNP_METHODS, USAC_METHODS, dense_ransac_pnp, ransac_pnp
 from pppkit.pnp.result import PoseResult
 
 __all__ = [
+    "PATCH_COORDINATES",
     "PNP_METHODS",
     "USAC_METHODS",
     "PatchPnP",

@@ -12,7 +12,7 @@ from torch import Tensor, nn
 from pppkit.geometry import allocentric_to_egocentric, rot6d_to_matrix, site_decode
 from pppkit.geometry._checks import check_batch, check_positive_int, check_shape
 
-__all__ = ["PatchPnP", "PatchPnPOutput"]
+__all__ = ["PATCH_COORDINATES", "PatchPnP", "PatchPnPOutput"]
 
 
 class PatchPnPOutput(NamedTuple):
@@ -21,6 +21,10 @@ class PatchPnPOutput(NamedTuple):
     rot6d: Tensor
     R_allo: Tensor
     site: Tensor
+
+
+#: How :class:`PatchPnP` turns NOCS into model coordinates (see its docstring).
+PATCH_COORDINATES = ("normalized", "metric")
 
 
 def _norm(kind: str, channels: int, num_groups: int) -> nn.Module:
@@ -49,9 +53,15 @@ class PatchPnP(nn.Module):
     activation (64 → 8 for the defaults), flatten, fully connected layers ``fc_dims`` with
     LeakyReLU(0.1), then two linear outputs: 6 numbers for the allocentric rotation (see
     :func:`~pppkit.geometry.rot6d_to_matrix`) and 3 for SITE. Channels 0:3 of the input are NOCS in
-    [0, 1]; the head maps them to metric model coordinates :math:`(\mathrm{nocs} - 0.5)\cdot e` with the
-    object's extents :math:`e` (a new tensor: the input is not modified). The remaining channels
-    (normals, 2D coordinates, region attention, ...) pass as they are.
+    [0, 1]; the head maps them to model coordinates with the object's extents :math:`e` (a new
+    tensor: the input is not modified): ``coordinates="normalized"`` (default) gives
+    :math:`(2\,\mathrm{nocs} - 1)\cdot e / \max e`, the model coordinates in units of half the
+    largest extent (the box's aspect kept, values in [−1, 1] like the other channels);
+    ``"metric"`` gives metres, :math:`(\mathrm{nocs} - 0.5)\cdot e`. Metric coordinates are about
+    a tenth of the other channels for objects of 10–20 cm, and the head learns from them far more
+    slowly: trained alone on ground-truth maps of the demo teapot (600 steps, AdamW lr 5e-4), the
+    median rotation error reached 14° with normalized and 54° with metric coordinates. The
+    remaining channels (normals, 2D coordinates, region attention, ...) pass as they are.
 
     Args:
         in_channels: input channels (default 8: NOCS 3 + normals 3 + 2D coordinates 2); at least 3.
@@ -62,6 +72,7 @@ class PatchPnP(nn.Module):
         norm: ``"group"``, ``"batch"`` or ``"none"``.
         num_groups: groups of GroupNorm.
         activation: ``"relu"``, ``"leaky_relu"``, ``"gelu"`` or ``"silu"`` after each convolution.
+        coordinates: ``"normalized"`` or ``"metric"`` model coordinates from the NOCS channels (above).
 
     Example:
         >>> head = PatchPnP(in_channels=5, in_size=32, hidden=32, num_groups=8, fc_dims=(64,))
@@ -80,8 +91,12 @@ class PatchPnP(nn.Module):
         norm: str = "group",
         num_groups: int = 32,
         activation: str = "relu",
+        coordinates: str = "normalized",
     ) -> None:
         super().__init__()
+        if coordinates not in PATCH_COORDINATES:
+            raise ValueError(f"coordinates must be one of {PATCH_COORDINATES}, got {coordinates!r}")
+        self.coordinates = coordinates
         if check_positive_int(in_channels, "in_channels") < 3:
             raise ValueError(f"in_channels must be >= 3 (NOCS first), got {in_channels}")
         self.in_channels = in_channels
@@ -123,8 +138,12 @@ class PatchPnP(nn.Module):
         check_shape(x, "x", ("B", self.in_channels, self.in_size, self.in_size))
         check_shape(extents, "extents", ("B", 3))
         check_batch({"x": x, "extents": extents})
-        metric = (x[:, :3] - 0.5) * extents[:, :, None, None].to(x.dtype)
-        h = self.fc(self.features(torch.cat((metric, x[:, 3:]), dim=1)))
+        e = extents.to(x.dtype)
+        if self.coordinates == "normalized":
+            model = (2.0 * x[:, :3] - 1.0) * (e / e.amax(dim=-1, keepdim=True))[:, :, None, None]
+        else:
+            model = (x[:, :3] - 0.5) * e[:, :, None, None]
+        h = self.fc(self.features(torch.cat((model, x[:, 3:]), dim=1)))
         rot6d = self.fc_rot(h)
         return PatchPnPOutput(rot6d=rot6d, R_allo=rot6d_to_matrix(rot6d), site=self.fc_site(h))
 

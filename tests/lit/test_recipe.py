@@ -118,3 +118,23 @@ def test_default_monitor_names_a_validation_key_on_a_validation_split():
         cfg = compose("train", overrides)
         assert cfg.checkpoint.monitor is None or cfg.checkpoint.monitor.startswith("val/")
         assert cfg.data.val_split != "test"
+
+
+def test_lr_factors_make_parameter_groups_scheduled_like_the_rest():
+    module = PPPLitModule(model=_TINY_NET, optim={"_target_": "torch.optim.AdamW", "lr": 2e-3}, lr_factors={"pnp": 0.25})
+    groups = module.parameter_groups()
+    assert [g.get("lr") for g in groups] == [None, pytest.approx(5e-4)]
+    pnp = {id(p) for p in module.net.pnp.parameters()}
+    assert {id(p) for p in groups[1]["params"]} == pnp
+    assert not pnp & {id(p) for p in groups[0]["params"]}
+    assert sum(len(g["params"]) for g in groups) == len(list(module.parameters()))
+    optimizer = build_optimizer(module.hparams["optim"], groups)
+    build_scheduler({"_target_": "pppkit.lit.schedules.warmup_cosine", "warmup_steps": 4, "interval": "step"}, optimizer, 10)
+    trunk, head = (g["lr"] for g in optimizer.param_groups)
+    assert head == pytest.approx(0.25 * trunk)
+    with pytest.raises(ValueError, match="lr_factors.*'patch'"):
+        PPPLitModule(model=_TINY_NET, lr_factors={"patch": 0.5}).parameter_groups()
+
+
+_TINY_NET = {"encoder_depth": 18, "encoder_width": 16, "decoder_width": 16, "in_size": 64, "out_size": 16,
+             "patch_pnp": {"hidden": 16, "fc_dims": [32], "num_groups": 4}}

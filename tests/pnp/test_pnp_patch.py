@@ -36,18 +36,25 @@ def test_default_head_shapes_and_parameter_count(in_size, total):
     assert torch.allclose(out.R_allo.transpose(1, 2) @ out.R_allo, eye, atol=1e-5)
 
 
-def test_nocs_to_metric_inside_and_input_unchanged():
+@pytest.mark.parametrize("coordinates", ["normalized", "metric"])
+def test_nocs_to_model_coordinates_inside_and_input_unchanged(coordinates):
     torch.manual_seed(0)
-    head = PatchPnP(in_channels=5, in_size=16, hidden=16, num_groups=4, fc_dims=(32,)).double()
+    head = PatchPnP(in_channels=5, in_size=16, hidden=16, num_groups=4, fc_dims=(32,), coordinates=coordinates).double()
     x = torch.rand(3, 5, 16, 16, dtype=D)
     extents = torch.tensor([[0.1, 0.2, 0.3], [0.05, 0.05, 0.2], [0.3, 0.1, 0.1]], dtype=D)
     before = x.clone()
     out = head(x, extents)
     assert torch.equal(x, before)
-    metric = torch.cat(((x[:, :3] - 0.5) * extents[:, :, None, None], x[:, 3:]), dim=1)
-    h = head.fc(head.features(metric))
+    if coordinates == "metric":  # metres
+        model = (x[:, :3] - 0.5) * extents[:, :, None, None]
+    else:  # units of half the largest extent: [-1, 1] along the longest axis, the box's aspect kept
+        model = (x[:, :3] - 0.5) * extents[:, :, None, None] / (extents.amax(1)[:, None, None, None] / 2)
+    h = head.fc(head.features(torch.cat((model, x[:, 3:]), dim=1)))
     assert torch.allclose(out.rot6d, head.fc_rot(h)) and torch.allclose(out.site, head.fc_site(h))
-    assert not torch.allclose(head(x, 2 * extents).rot6d, out.rot6d)
+    # the metric head sees the object's size, the normalized one only its aspect
+    assert torch.allclose(head(x, 2 * extents).rot6d, out.rot6d) == (coordinates == "normalized")
+    with pytest.raises(ValueError, match="coordinates"):
+        PatchPnP(coordinates="mm")
 
 
 def test_decode_recovers_egocentric_pose():

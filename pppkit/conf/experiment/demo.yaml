@@ -1,18 +1,26 @@
 # @package _global_
 # The CPU demo (`make demo`, `pppkit-demo`): full PPP-Net (dual encoders + physical priors) at the
-# small CPU size (ResNet-18, ROI 64 -> 16, decoder width 64), trained for a fixed number of
+# small CPU size (ResNet-18 of width 32, ROI 64 -> 16, decoder width 64), trained for a fixed number of
 # optimisation steps on a simulated teapot (half-resolution camera 306x256, tabletop poses:
 # upright, any yaw, camera 15-75 deg above the table). The paper trains on ~10 % of its frames for
 # 200 epochs; a few minutes of CPU need more, more varied frames instead: 90 % of the frames
 # train (5 % of those validate and choose the checkpoint), 10 % are the test split.
-# Recipe: AdamW lr 2e-3, 50 warm-up steps then cosine to 1 %, stepped per optimisation step,
-# gradient clipping at 5, mild dynamic zoom-in, physics-safe photometric augmentation.
+# Recipe: AdamW lr 2e-3 (Patch-PnP at a quarter of it), 50 warm-up steps then cosine to 1 %,
+# stepped per optimisation step, gradient clipping at 5, mild dynamic zoom-in; Patch-PnP sees
+# ground-truth maps for a share of the samples falling from 1 to 0 over the first 300 steps.
 # The paper's recipe is one override away: optim=adam scheduler=step. Use experiment=paper on a GPU.
 defaults:
   - override /model/size: small
   - override /trainer: cpu
   - override /optim: adamw
   - override /scheduler: cosine
+
+model:
+  encoder_width: 32             # half-width ResNet-18: ~2.4x faster encoders on the CPU, similar accuracy per step
+teacher:
+  steps: 300                    # Patch-PnP learns the pose mapping from ground truth while the decoder learns the maps
+lr_factors:
+  pnp: 0.25                     # Patch-PnP stalls at the trunk's lr 2e-3
 
 data:
   name: demo
@@ -33,9 +41,9 @@ optim:
   lr: 2.0e-3
   weight_decay: 1.0e-2
 trainer:
-  max_steps: 500                # what fits the 15-minute budget of `make demo` on 2 cores (install included)
+  max_steps: 750                # what fits the 15-minute budget of `make demo` on 2 cores (install included)
   max_epochs: -1
-  val_check_interval: 125       # validate every 125 optimisation steps (across epochs)
+  val_check_interval: 150       # validate every 150 optimisation steps (across epochs)
   check_val_every_n_epoch: null
   gradient_clip_val: 5.0
   log_every_n_steps: 10
