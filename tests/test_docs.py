@@ -28,6 +28,7 @@ PRIMARY = {
     "pppkit-train": ("train", []),
     "pppkit-eval": ("eval", []),
     "pppkit-render": ("render", []),
+    "pppkit-export": ("export", []),
     "pppkit-demo": ("train", ["experiment=demo"]),
     "python -m pppkit.lit.demo": ("train", ["experiment=demo"]),
 }

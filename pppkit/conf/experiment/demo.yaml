@@ -27,12 +27,12 @@ data:
   objects: [teapot]
   camera: {scale: 0.5}
   render:
-    num_frames: 1200
+    num_frames: 1500
     split: 0.9
     workers: 2
     write_depth: false
     config: {rotation: upright}
-  val_fraction: 0.05            # ~54 validation frames choose the checkpoint
+  val_fraction: 0.05            # ~67 validation frames choose the checkpoint
   batch_size: 16
   num_workers: 0                # on 2 cores a loader process competes with the 2 compute threads
   zoom_scale: [0.9, 1.1]
@@ -41,9 +41,9 @@ optim:
   lr: 2.0e-3
   weight_decay: 1.0e-2
 trainer:
-  max_steps: 720                # what fits the 15-minute budget of `make demo` on 2 cores (install included)
+  max_steps: 750                # about a quarter of an hour of `make demo` on 2 cores (install included)
   max_epochs: -1
-  val_check_interval: 240       # validate every 240 optimisation steps (across epochs)
+  val_check_interval: 150       # validate every 150 optimisation steps (across epochs)
   check_val_every_n_epoch: null
   gradient_clip_val: 5.0
   log_every_n_steps: 10
