@@ -136,8 +136,9 @@ class PPPLitModule(L.LightningModule):
         self.val_metrics = PoseEvaluator(methods=tuple(hp["pnp"]["methods"]), object_names=names or None)
 
     # ------------------------------------------------------------------ forward / loss
-    def forward(self, batch: Mapping[str, Tensor]) -> Any:
-        return self.net(batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"])
+    def forward(self, batch: Mapping[str, Tensor], pnp_maps: Any = None) -> Any:
+        """PPP-Net on a batch; ``pnp_maps`` as in :meth:`pppkit.models.PPPNet.forward`."""
+        return self.net(batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"], pnp_maps=pnp_maps)
 
     def compute_loss(self, out: Any, batch: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
         """Paper loss: L_R (symmetry-aware point matching) + L_center + L_z + L_mask + L_normals + L_xyz."""
@@ -152,12 +153,11 @@ class PPPLitModule(L.LightningModule):
 
     def training_step(self, batch: Mapping[str, Tensor], batch_idx: int) -> Tensor:
         fraction = teacher_fraction(self.global_step, int(self.hparams["teacher"]["steps"]))
+        pnp_maps = None
         if fraction > 0.0:
             use = teacher_samples(batch["quad"].shape[0], fraction, seed=self.global_step)
-            out = self.net(batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"],
-                           pnp_maps=lambda maps: teacher_maps(maps, batch, use))
-        else:
-            out = self(batch)
+            pnp_maps = lambda maps: teacher_maps(maps, batch, use)  # noqa: E731
+        out = self(batch, pnp_maps)
         total, terms = self.compute_loss(out, batch)
         B = batch["quad"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=B)
