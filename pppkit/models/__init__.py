@@ -32,7 +32,16 @@ from pppkit.models.fusion import (
     PriorFusion,
     encode_aolp,
 )
-from pppkit.models.pppnet import FUSIONS, MASK_ATTENTIONS, VARIANTS, PPPNet, PPPNetOutput, VariantSpec, cpu_has_native_bf16
+from pppkit.models.pppnet import (
+    FUSIONS,
+    MASK_ATTENTIONS,
+    VARIANTS,
+    PPPNet,
+    PPPNetOutput,
+    VariantSpec,
+    cpu_has_native_bf16,
+    scale_gradient,
+)
 
 __all__ = [
     "FUSIONS",
@@ -56,6 +65,7 @@ __all__ = [
     "VariantSpec",
     "adapt_input_conv",
     "cpu_has_native_bf16",
+    "scale_gradient",
     "encode_aolp",
     "example_inputs",
     "export_onnx",

@@ -17,7 +17,7 @@ from pppkit.models.fusion import PolarFusion, PriorFusion, encode_aolp
 from pppkit.pnp import PatchPnP, PatchPnPOutput
 from pppkit.polar import PolarPriors, PolarPriorsResult, view_directions
 
-__all__ = ["FUSIONS", "MASK_ATTENTIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec", "cpu_has_native_bf16"]
+__all__ = ["FUSIONS", "MASK_ATTENTIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec", "cpu_has_native_bf16", "scale_gradient"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,28 @@ def _warn_if_emulated_bf16(device: torch.device) -> None:
             RuntimeWarning,
             stacklevel=3,
         )
+
+
+def scale_gradient(x: Tensor, factor: float) -> Tensor:
+    """``x`` unchanged in the forward pass; the gradient flowing back through it multiplied by ``factor``.
+
+    The forward value is exactly ``x`` (``x.detach() + factor * 0``); ``factor=0`` detaches.
+
+    Args:
+        x: any tensor.
+        factor: gradient factor, >= 0.
+
+    Example:
+        >>> x = torch.ones(2, requires_grad=True)
+        >>> scale_gradient(3.0 * x, 0.5).sum().backward()
+        >>> x.grad.tolist()
+        [1.5, 1.5]
+    """
+    if factor < 0:
+        raise ValueError(f"factor must be >= 0, got {factor}")
+    if factor == 1.0 or not x.requires_grad:
+        return x
+    return x.detach() + factor * (x - x.detach())
 
 
 class PPPNetOutput(NamedTuple):
@@ -129,6 +151,11 @@ class PPPNet(nn.Module):
         image_channels: colour channels C of the quadruplet (3 RGB, 1 mono).
         fusion_channels: channels of each fusion branch and of the fused encoder inputs.
         priors: keyword arguments of :class:`~pppkit.polar.PolarPriors`.
+        pnp_grad: factor on the gradient the pose loss sends through Patch-PnP's input back into
+            the dense maps and the trunk (:func:`scale_gradient`). 1: end to end, as the paper;
+            0: the maps learn from their own losses only. A pose-loss weight raised to train the
+            head faster (``PoseLoss(w_rot=3)``) with ``pnp_grad=1/3`` leaves the trunk the pose
+            gradient it had at ``w_rot=1``, so the NOCS keep their meaning as correspondences.
         encoder_weights: a file holding a torchvision ResNet-18/34 ``state_dict`` (ImageNet, as the
             paper initialises): loaded into every encoder, the first convolution adapted to each
             encoder's input channels (:func:`~pppkit.models.load_pretrained_encoder`). None: random
@@ -171,6 +198,7 @@ class PPPNet(nn.Module):
         encoder_width: int = 64,
         mask_attention: str = "none",
         encoder_weights: str | Path | None = None,
+        pnp_grad: float = 1.0,
     ) -> None:
         super().__init__()
         if variant not in VARIANTS:
@@ -186,6 +214,9 @@ class PPPNet(nn.Module):
         self.in_size, self.out_size = in_size, out_size
         self.image_channels, self.coord_channels = image_channels, coord_channels
         self.mask_attention = mask_attention
+        if not pnp_grad >= 0.0:
+            raise ValueError(f"pnp_grad must be >= 0, got {pnp_grad}")
+        self.pnp_grad = float(pnp_grad)
 
         priors = dict(priors or {})
         self.priors = PolarPriors(**priors) if spec.polarised else None
@@ -305,7 +336,8 @@ class PPPNet(nn.Module):
         self._check_inputs(quad, eta, coords2d, extents, K_roi)
         _warn_if_emulated_bf16(quad.device)
         maps = self.decode(self.encode(quad, self.compute_priors(quad, eta, K_roi)))
-        pose = self.pnp(self.pnp_input(maps if pnp_maps is None else pnp_maps(maps), coords2d), extents)
+        x = self.pnp_input(maps if pnp_maps is None else pnp_maps(maps), coords2d)
+        pose = self.pnp(scale_gradient(x, self.pnp_grad), extents)
         return PPPNetOutput(maps.mask_logits, maps.normals, maps.nocs, pose.rot6d, pose.R_allo, pose.site)
 
     def infer(

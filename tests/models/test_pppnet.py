@@ -196,6 +196,25 @@ def test_pnp_input_mask_attention(mode):
     assert out.R_allo.shape == (quad.shape[0], 3, 3)
 
 
+def test_pnp_grad_scales_only_the_pose_gradient_reaching_the_maps():
+    quad, eta, coords, extents = inputs()
+    grads, outs = {}, {}
+    for factor in (1.0, 0.25, 0.0):
+        torch.manual_seed(0)
+        net = PPPNet(pnp_grad=factor, **TINY).double()
+        out = net(quad.double(), eta.double(), coords.double(), extents.double())
+        (out.R_allo.sum() + out.site.square().sum()).backward()
+        outs[factor] = out
+        grads[factor] = {n: p.grad.clone() for n, p in net.named_parameters() if p.grad is not None}
+    for factor in (0.25, 0.0):
+        for a, b in zip(outs[factor], outs[1.0]):
+            assert torch.equal(a, b)  # the forward pass is unchanged, bit for bit
+        for name, g in grads[1.0].items():
+            expected = g if name.startswith("pnp.") else factor * g
+            torch.testing.assert_close(grads[factor].get(name, torch.zeros_like(g)), expected, msg=name)
+    assert any(g.abs().sum() > 0 for n, g in grads[1.0].items() if n.startswith("decoder."))
+
+
 def test_mask_attention_rejects_unknown_mode():
     with pytest.raises(ValueError, match="mask_attention"):
         PPPNet(mask_attention="add", **TINY)
@@ -329,7 +348,8 @@ def test_infer_needs_eval_mode():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [({"variant": "depth"}, "variant"), ({"fusion": "late"}, "fusion"),
-     ({"patch_pnp": {"in_channels": 5}}, "in_channels"), ({"out_size": 12}, "in_size")],
+     ({"patch_pnp": {"in_channels": 5}}, "in_channels"), ({"out_size": 12}, "in_size"),
+     ({"pnp_grad": -0.5}, "pnp_grad")],
 )
 def test_bad_configuration(kwargs, match):
     with torch.device("meta"), pytest.raises(ValueError, match=match):

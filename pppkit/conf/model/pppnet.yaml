@@ -9,6 +9,7 @@ variant: full          # full | rgb | polar_rgb | polar_rgb_normals  (paper Tabl
 fusion: dual           # dual (two encoders, authors' design) | concat (one encoder, Deep-SfP style)
 coord_channels: 2      # 2D coordinate map channels fed to Patch-PnP
 mask_attention: none   # none (paper) | mul (NOCS, normals x predicted mask) | concat (mask as a Patch-PnP channel)
+pnp_grad: 1.0          # gradient factor from Patch-PnP's input into the dense maps (1 = end to end, paper; 0 = detached)
 patch_pnp: null        # extra PatchPnP kwargs (hidden, num_convs, fc_dims, norm, ...); null = defaults
 priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true}
 encoder_weights: null  # torchvision ResNet-18/34 state_dict file (ImageNet) for both encoders; null = random init
