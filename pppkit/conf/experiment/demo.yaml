@@ -7,7 +7,8 @@
 # train (5 % of those validate and choose the checkpoint), 10 % are the test split.
 # Recipe: AdamW lr 2e-3 (Patch-PnP at a quarter of it), 50 warm-up steps then cosine to 1 %,
 # stepped per optimisation step, gradient clipping at 5, mild dynamic zoom-in; Patch-PnP sees
-# ground-truth maps for a share of the samples falling from 1 to 0 over the first 300 steps.
+# ground-truth maps for a share of the samples falling from 1 to 0 over the first 300 steps;
+# a wider Patch-PnP whose rotation loss weighs 3x, with a third of its gradient reaching the maps.
 # The paper's recipe is one override away: optim=adam scheduler=step. Use experiment=paper on a GPU.
 defaults:
   - override /model/size: small
@@ -17,6 +18,10 @@ defaults:
 
 model:
   encoder_width: 32             # half-width ResNet-18: ~2.4x faster encoders on the CPU, similar accuracy per step
+  patch_pnp: {hidden: 128, fc_dims: [512, 256], num_groups: 32}   # the small size's head is 64 / [256, 128]
+  pnp_grad: 0.3333333           # with loss.pose.w_rot=3: the trunk gets the pose gradient of w_rot=1
+loss:
+  pose: {w_rot: 3.0}            # the head learns the rotation ~2x faster (14 -> 7 deg in 600 steps on ground-truth maps)
 teacher:
   steps: 300                    # Patch-PnP learns the pose mapping from ground truth while the decoder learns the maps
 lr_factors:
