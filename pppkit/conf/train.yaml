@@ -18,9 +18,9 @@ defaults:
   - experiment: null
 
 seed: 0
-loss:                  # kwargs of pppkit.losses.PoseLoss / GeometryLoss (term weights)
-  pose: {}
-  geometry: {}
+loss:                  # kwargs of pppkit.losses.PoseLoss / GeometryLoss (term weights; the paper's are all 1)
+  pose: {w_rot: 1.0, w_center: 1.0, w_z: 1.0, closest: loss}
+  geometry: {w_mask: 1.0, w_nocs: 1.0, w_normals: 1.0, mask_kind: l1}
 teacher:               # Patch-PnP sees ground-truth NOCS/normals for a share 1 - step/steps of the samples
   steps: 0             # during the first `steps` optimisation steps; 0 = off (the paper)
 lr_factors: {}         # lr factor per part of PPPNet, e.g. {pnp: 0.25}: Patch-PnP at a quarter of optim.lr

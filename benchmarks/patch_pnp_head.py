@@ -1,0 +1,147 @@
+"""Patch-PnP alone on ground-truth maps: how fast each head configuration learns the rotation; prints one JSON line.
+
+The learned PnP head is what limits a short PPP-Net training run (the dense maps become usable for
+RANSAC-PnP long before Patch-PnP leaves the mean pose). This benchmark takes the decoder out of
+the question: it trains :class:`pppkit.pnp.PatchPnP` on the *ground-truth* NOCS, normals and 2D
+coordinates of a rendered dataset's training ROIs (the demo's zoom-in, 16 x 16 maps) with
+:class:`pppkit.losses.PoseLoss`, AdamW, 50 warm-up steps then cosine to 1 %, batch 16, and
+reports the median allocentric rotation error (symmetry aware, degrees) on held-out ROIs (the
+last training ROIs beyond ``--train-rois`` plus the validation split) every 200 steps, and the
+mean absolute SITE error at the end. Every variant runs in the same process from the same seed
+on the same ROIs; ``reference`` is the demo size's head of ``conf/model/size/small.yaml`` with
+the paper's loss weights, and ``ratio`` is each variant's final error over the reference's.
+
+Usage: ``python benchmarks/patch_pnp_head.py [--root data_cache/demo] [--objects teapot] [--steps 600]``
+(render the data first, e.g. with ``make demo``; about 10 s per variant after loading the ROIs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+
+import pppkit
+from pppkit.data import PolarDataModule
+from pppkit.losses import PoseLoss
+from pppkit.metrics import rotation_error
+from pppkit.pnp import PatchPnP
+
+SMALL = OmegaConf.to_container(OmegaConf.load(Path(pppkit.__file__).parent / "conf/model/size/small.yaml"))
+KEYS = ("mask", "nocs", "normals", "coords2d", "extents", "R_allo", "site", "points", "sym_R")
+WIDE = {"hidden": 128, "fc_dims": [512, 256], "num_groups": 32}
+# name -> (PatchPnP kwargs over the small size's head, PoseLoss kwargs, AdamW lr)
+VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any], float]] = {
+    "reference": ({}, {}, 5e-4),
+    "metric": ({"coordinates": "metric"}, {}, 5e-4),
+    "lr_2e-3": ({}, {}, 2e-3),
+    "metric_lr_2e-3": ({"coordinates": "metric"}, {}, 2e-3),
+    "lr_1e-3": ({}, {}, 1e-3),
+    "wide": (WIDE, {}, 5e-4),
+    "two_convs": ({"num_convs": 2}, {}, 5e-4),
+    "w_rot_3": ({}, {"w_rot": 3.0}, 5e-4),
+    "w_rot_10": ({}, {"w_rot": 10.0}, 5e-4),
+    "wide_w_rot_3": (WIDE, {"w_rot": 3.0}, 5e-4),
+}
+
+
+def collect(loader: Any) -> dict[str, torch.Tensor]:
+    """The ground-truth tensors of every batch of ``loader``, concatenated."""
+    parts: dict[str, list[torch.Tensor]] = {k: [] for k in KEYS}
+    for batch in loader:
+        for k in KEYS:
+            parts[k].append(batch[k])
+    return {k: torch.cat(v) for k, v in parts.items()}
+
+
+def head_input(rois: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """Patch-PnP's input from ground truth: ``cat(NOCS, normals, coords2d)`` (B, 8, s, s)."""
+    return torch.cat([rois["nocs"], rois["normals"], rois["coords2d"]], dim=1)
+
+
+def warmup_cosine(steps: int, warmup: int = 50) -> Any:
+    def factor(step: int) -> float:
+        if step < warmup:
+            return (step + 1) / warmup
+        progress = (step - warmup) / max(1, steps - warmup)
+        return 0.01 + 0.99 * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+    return factor
+
+
+def train_head(train: Mapping[str, torch.Tensor], held: Mapping[str, torch.Tensor], head_kwargs: Mapping[str, Any],
+               loss_kwargs: Mapping[str, Any], lr: float, steps: int, seed: int) -> dict[str, Any]:
+    """Train one head; its held-out rotation error curve (every 200 steps) and final SITE error."""
+    torch.manual_seed(seed)
+    head = PatchPnP(in_channels=8, in_size=SMALL["out_size"], **{**SMALL["patch_pnp"], **head_kwargs})
+    loss_fn = PoseLoss(**loss_kwargs)
+    opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-2)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, warmup_cosine(steps))
+    draw = torch.Generator().manual_seed(seed)
+    n = train["nocs"].shape[0]
+    curve: list[float] = []
+    start = time.perf_counter()
+    for step in range(steps):
+        idx = torch.randint(0, n, (16,), generator=draw)
+        b = {k: v[idx] for k, v in train.items()}
+        out = head(head_input(b), b["extents"])
+        loss, _ = loss_fn(out.R_allo, b["R_allo"], out.site, b["site"], b["points"], b["extents"], b["sym_R"])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        if (step + 1) % 200 == 0 or step + 1 == steps:
+            head.eval()
+            with torch.no_grad():
+                pred = head(head_input(held), held["extents"])
+            head.train()
+            curve.append(round(float(rotation_error(pred.R_allo, held["R_allo"], sym_R=held["sym_R"]).median()), 2))
+    site = (pred.site - held["site"]).abs().mean(0)
+    return {"rot_median_deg": curve, "site_abs_err": [round(float(v), 4) for v in site],
+            "train_s": round(time.perf_counter() - start, 1)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--root", default="data_cache/demo")
+    parser.add_argument("--objects", nargs="+", default=["teapot"])
+    parser.add_argument("--steps", type=int, default=600)
+    parser.add_argument("--train-rois", type=int, default=1024)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    dm = PolarDataModule(args.root, args.objects, in_size=SMALL["in_size"], out_size=SMALL["out_size"], batch_size=16,
+                         num_workers=0, pin_memory=False, zoom_scale=(0.9, 1.1), zoom_shift=0.1, val_fraction=0.05)
+    dm.setup("fit")
+    rois = collect(dm.train_dataloader())
+    if rois["nocs"].shape[0] <= args.train_rois:
+        raise SystemExit(f"{args.root}: {rois['nocs'].shape[0]} training ROIs, need more than --train-rois {args.train_rois}")
+    val = collect(dm.val_dataloader())
+    train = {k: v[: args.train_rois] for k, v in rois.items()}
+    held = {k: torch.cat([v[args.train_rois :], val[k]]) for k, v in rois.items()}
+    results: dict[str, Any] = {}
+    for name in args.variants:
+        head_kwargs, loss_kwargs, lr = VARIANTS[name]
+        runs = [train_head(train, held, head_kwargs, loss_kwargs, lr, args.steps, seed) for seed in args.seeds]
+        results[name] = {"head": head_kwargs, "loss": loss_kwargs, "lr": lr,
+                         "final_rot_median_deg": [r["rot_median_deg"][-1] for r in runs], "runs": runs}
+    ref = results.get("reference")
+    for res in results.values():
+        if ref is not None:
+            res["ratio"] = round(sum(res["final_rot_median_deg"]) / sum(ref["final_rot_median_deg"]), 3)
+    print(json.dumps({"benchmark": "patch_pnp_head", "root": args.root, "steps": args.steps, "batch": 16,
+                      "train_rois": args.train_rois, "held_out_rois": int(held["nocs"].shape[0]),
+                      "seeds": args.seeds, "threads": args.threads, "variants": results}))
+
+
+if __name__ == "__main__":
+    main()
