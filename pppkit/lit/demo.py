@@ -147,11 +147,13 @@ def run_demo(
             f"poses: {scene.get('rotation', 'uniform')}, {len(before.result.poses[primary]['obj_id'])} test ROIs",
             f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
             f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}, "
-            f"lr factors {dict(cfg.get('lr_factors') or {})}, Patch-PnP teacher steps {cfg.get('teacher', {}).get('steps', 0)}",
+            f"lr factors {dict(cfg.get('lr_factors') or {})}, Patch-PnP teacher steps {cfg.get('teacher', {}).get('steps', 0)}, "
+            f"loss weights {dict(cfg.loss.pose)} / {dict(cfg.loss.geometry)}",
             f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
             f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth} of width {cfg.model.get('encoder_width', 64)}, "
             f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder_width}, "
-            f"mask attention {cfg.model.get('mask_attention', 'none')}",
+            f"mask attention {cfg.model.get('mask_attention', 'none')}, Patch-PnP {dict(cfg.model.get('patch_pnp') or {})}, "
+            f"gradient into the maps x{cfg.model.get('pnp_grad', 1.0):.3g}",
             f"- time: render {timings['render_s']:.0f} s, untrained eval {timings['eval_untrained_s']:.0f} s, "
             f"train + eval {timings['train_and_eval_s']:.0f} s, total {timings['total_s']:.0f} s",
             "",
