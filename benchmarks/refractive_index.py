@@ -29,9 +29,7 @@ import time
 import numpy as np
 import torch
 
-from pppkit.data import OBJECT_NAMES, get_object, render_frame
-from pppkit.data.raycast import DEFAULT_CAMERA
-from pppkit.data.simulator import SceneConfig
+from pppkit.sim import DEFAULT_CAMERA, OBJECT_NAMES, SceneConfig, get_object, render_frame
 from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
 
 KIND = {"diffuse": "diffuse", "transparent": "diffuse", "metal": "specular"}

@@ -26,7 +26,7 @@ import torch
 
 
 def _render(task: tuple[str, int]) -> int:
-    from pppkit.data import render_frame
+    from pppkit.sim import render_frame
 
     frame = render_frame(task[0], seed=(0, 0, task[1]))
     return int(
@@ -36,7 +36,7 @@ def _render(task: tuple[str, int]) -> int:
 
 def _init() -> None:
     torch.set_num_threads(1)
-    from pppkit.data import OBJECT_NAMES, get_object
+    from pppkit.sim import OBJECT_NAMES, get_object
 
     for name in OBJECT_NAMES:  # build meshes / Embree scenes before timing
         _ = get_object(name).intersector
@@ -59,7 +59,8 @@ def main() -> None:
     parser.add_argument("--write-frames", type=int, default=10)
     args = parser.parse_args()
 
-    from pppkit.data import OBJECT_NAMES, write_dataset
+    from pppkit.data import write_dataset
+    from pppkit.sim import OBJECT_NAMES
 
     steal0 = _cpu_steal()
     _init()

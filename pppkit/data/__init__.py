@@ -1,4 +1,7 @@
-"""pppkit.data: object zoo, polarimetric ray-cast simulator, dataset layout I/O, datasets, DataModule.
+"""pppkit.data: datasets of polarimetric frames — the on-disk layout, ROI samples, datasets and the DataModule.
+
+The simulator lives in :mod:`pppkit.sim`; its public names (``Camera``, ``get_object``,
+``render_frame``, ...) are re-exported here so older imports keep working.
 
 ``PolarDataModule`` (a Lightning ``LightningDataModule``) is imported lazily, so the rest of the
 package does not import Lightning.
@@ -8,6 +11,36 @@ from __future__ import annotations
 
 from typing import Any
 
+# the simulator's names, re-exported: pppkit.sim is their home
+from pppkit.sim import (
+    DEFAULT_CAMERA,
+    OBJECT_MATERIALS,
+    OBJECT_NAMES,
+    Body,
+    Camera,
+    Environment,
+    Frame,
+    Material,
+    MeshIntersector,
+    ObjectModel,
+    ProceduralTexture,
+    RayHits,
+    Scene,
+    SceneConfig,
+    cast_rays,
+    corner_normals,
+    fresnel_reflectance,
+    get_object,
+    object_from_mesh,
+    pixel_rays,
+    render_frame,
+    render_scene,
+    resolve_objects,
+    sample_environment,
+    sample_scene,
+    sample_texture,
+)
+
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
 from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
 from .datasets import (
@@ -16,12 +49,6 @@ from .datasets import (
     PolarPoseDataset,
     SimulatedPolarDataset,
     make_sample,
-)
-from .environment import (
-    Environment,
-    ProceduralTexture,
-    sample_environment,
-    sample_texture,
 )
 from .fingerprint import (
     DatasetMismatchError,
@@ -39,38 +66,10 @@ from .layout import (
     load_split,
     make_split,
     read_image,
-    resolve_objects,
     write_dataset,
     write_frame,
 )
-from .materials import Material
-from .raycast import (
-    DEFAULT_CAMERA,
-    Body,
-    Camera,
-    MeshIntersector,
-    RayHits,
-    cast_rays,
-    pixel_rays,
-)
 from .sampling import EpochSampler, seed_from
-from .simulator import (
-    Frame,
-    Scene,
-    SceneConfig,
-    fresnel_reflectance,
-    render_frame,
-    render_scene,
-    sample_scene,
-)
-from .zoo import (
-    OBJECT_MATERIALS,
-    OBJECT_NAMES,
-    ObjectModel,
-    corner_normals,
-    get_object,
-    object_from_mesh,
-)
 
 __all__ = [
     "AUGMENT_KEYS",

@@ -14,7 +14,7 @@ from .cache import FrameCache
 from .augment import PhotometricAugment
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .layout import load_split, with_validation
-from .raycast import DEFAULT_CAMERA, Camera
+from pppkit.sim import Camera
 from .sampling import EpochSampler
 
 __all__ = ["PolarDataModule"]
@@ -48,7 +48,7 @@ class PolarDataModule(LightningDataModule):
             has no ``"val"``, in ``[0, 1)``.
         train_length / val_length / test_length: simulator sizes.
         camera / scene: simulator camera (``Camera`` or mapping; ``scale`` key resamples the default) and
-            :class:`~pppkit.data.simulator.SceneConfig` mapping.
+            :class:`~pppkit.sim.SceneConfig` mapping.
         persistent_workers: keep loader workers alive between epochs.
         test_min_visib_fract: on-disk validation/test instances less visible than this are left out
             (BOP's ``visib_gt_min``, 0.1), so pppkit's recalls count the targets BOP counts.
@@ -144,7 +144,7 @@ class PolarDataModule(LightningDataModule):
             "val": int(val_length),
             "test": int(test_length),
         }
-        self.camera = self._camera(camera)
+        self.camera = Camera.from_any(camera)
         self.scene = dict(scene) if scene is not None else None
         self.persistent_workers = bool(persistent_workers)
         self.test_min_visib_fract = float(test_min_visib_fract)
@@ -153,14 +153,6 @@ class PolarDataModule(LightningDataModule):
         # one cache for train and val (the test split is read once); per worker process with workers
         self.cache = FrameCache(int(cache_bytes) // max(1, self.num_workers))
         self.datasets: dict[str, Any] = {}
-
-    @staticmethod
-    def _camera(camera: Camera | Mapping[str, Any] | None) -> Camera:
-        if camera is None or isinstance(camera, Camera):
-            return camera or DEFAULT_CAMERA
-        cfg = dict(camera)
-        scale = float(cfg.pop("scale", 1.0))
-        return Camera(**cfg).scaled(scale) if cfg else DEFAULT_CAMERA.scaled(scale)
 
     def _make(self, stage: str) -> Any:
         train = stage == "train"

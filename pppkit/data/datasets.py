@@ -39,21 +39,21 @@ from pppkit.io import (
 )
 from pppkit.losses import pad_symmetries, symmetry_transforms
 
-from .augment import PhotometricAugment
-from .layout import (
-    ANGLE_SUFFIXES,
-    decode_nocs,
-    decode_normals,
-    load_split,
-    read_image,
+from pppkit.sim import (
+    OBJECT_MATERIALS,
+    Camera,
+    Material,
+    ObjectModel,
+    SceneConfig,
+    object_from_mesh,
+    render_frame,
     resolve_objects,
 )
+
+from .augment import PhotometricAugment
 from .cache import FrameCache
-from .materials import Material
-from .raycast import DEFAULT_CAMERA, Camera
+from .layout import ANGLE_SUFFIXES, decode_nocs, decode_normals, load_split, read_image
 from .sampling import seed_from
-from .simulator import SceneConfig, render_frame
-from .zoo import OBJECT_MATERIALS, ObjectModel, object_from_mesh
 
 __all__ = [
     "SAMPLE_KEYS",
@@ -504,7 +504,7 @@ class PolarPoseDataset(_RoiDataset):
         augment: PhotometricAugment | Mapping[str, Any] | None = None,
         models_root: str | Path | None = None,
         scene_gt_unit: str = "m",
-        camera: Camera | None = None,
+        camera: Camera | Mapping[str, Any] | None = None,
         etas: Mapping[str, float] | None = None,
         sym_max_step: float = 0.01,
         min_visib_fract: float = 0.0,
@@ -623,7 +623,7 @@ class PolarPoseDataset(_RoiDataset):
                     if im_id in cams:
                         K = cams[im_id]["K"]
                     else:
-                        K = (camera or DEFAULT_CAMERA).K
+                        K = Camera.from_any(camera).K
                     self.frames.append(
                         {
                             "folder": folder,
@@ -875,6 +875,7 @@ class SimulatedPolarDataset(_RoiDataset):
         sym_max_step: continuous symmetry discretisation.
 
     Example:
+        >>> from pppkit.sim import DEFAULT_CAMERA
         >>> ds = SimulatedPolarDataset(["cup"], length=2, camera=DEFAULT_CAMERA.scaled(0.25), in_size=32, out_size=8)
         >>> s = ds[0]
         >>> s["quad"].shape, s["nocs"].shape, s["sym_R"].shape
@@ -907,11 +908,7 @@ class SimulatedPolarDataset(_RoiDataset):
             raise ValueError(f"length must be >= 0, got {length}")
         self.objects = resolve_objects(objects, num_points=num_points)
         self.length = int(length)
-        self.camera = (
-            Camera(**camera)
-            if isinstance(camera, Mapping)
-            else (camera or DEFAULT_CAMERA)
-        )
+        self.camera = Camera.from_any(camera)
         self.config = SceneConfig.from_any(config)
         self.metas = {
             o.obj_id: ObjectMeta.from_object(o, sym_max_step) for o in self.objects

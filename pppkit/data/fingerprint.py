@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from .raycast import Camera
-from .simulator import RENDERER_VERSION, SceneConfig
-from .zoo import ObjectModel
+from pppkit.sim import Camera
+from pppkit.sim import RENDERER_VERSION, SceneConfig
+from pppkit.sim import ObjectModel
 
 __all__ = [
     "FINGERPRINT_FILE",
@@ -88,7 +88,7 @@ def render_fingerprint(
         "mesh_sha256", "material"}}}``.
 
     Example:
-        >>> from pppkit.data import DEFAULT_CAMERA, get_object
+        >>> from pppkit.sim import DEFAULT_CAMERA, get_object
         >>> fp = render_fingerprint([get_object("can")], DEFAULT_CAMERA, SceneConfig(), 0, 0.1, 0.1, True)
         >>> sorted(fp), fp["camera"]["width"], fp["objects"]["can"]["material"]["kind"]
         (['camera', 'objects', 'renderer', 'scene', 'seed', 'split', 'write_depth'], 612, 'metal')

@@ -47,6 +47,8 @@ from pppkit.io import (
     save_scene_gt_info,
 )
 
+from pppkit.sim import Camera, Frame, ObjectModel, SceneConfig, render_frame, resolve_objects
+
 from .fingerprint import (
     FINGERPRINT_FILE,
     DatasetMismatchError,
@@ -55,10 +57,7 @@ from .fingerprint import (
     load_fingerprint,
     render_fingerprint,
 )
-from .raycast import DEFAULT_CAMERA, Camera
 from .sampling import seed_from
-from .simulator import Frame, SceneConfig, render_frame
-from .zoo import OBJECT_NAMES, ObjectModel, get_object, object_from_mesh
 
 __all__ = [
     "ANGLE_SUFFIXES",
@@ -71,7 +70,6 @@ __all__ = [
     "load_split",
     "make_split",
     "read_image",
-    "resolve_objects",
     "split_validation",
     "with_validation",
     "write_dataset",
@@ -233,57 +231,6 @@ def write_frame(
             "visib_fract": float(frame.visib_fract),
         },
     }
-
-
-def resolve_objects(
-    objects: Sequence[str | ObjectModel | Mapping[str, Any]] | str | None,
-    num_points: int = 1000,
-) -> list[ObjectModel]:
-    """Objects from zoo names, :class:`ObjectModel` instances or config mappings.
-
-    A mapping is ``{"name", "path", "unit", "material": {...}, optional "obj_id", "symmetries_*"}``
-    for :func:`~pppkit.data.zoo.object_from_mesh`.
-
-    Example:
-        >>> [o.obj_id for o in resolve_objects(["fork", "cup"])]
-        [4, 1]
-    """
-    if objects is None:
-        objects = OBJECT_NAMES
-    if isinstance(objects, str):
-        objects = [objects]
-    out = []
-    for spec in objects:
-        if isinstance(spec, ObjectModel):
-            out.append(spec)
-        elif isinstance(spec, str):
-            out.append(get_object(spec, num_points=num_points))
-        elif isinstance(spec, Mapping):
-            spec = dict(spec)
-            if "path" not in spec or "name" not in spec or "material" not in spec:
-                raise ValueError(
-                    f"object config needs 'name', 'path' and 'material', got keys {sorted(spec)}"
-                )
-            out.append(
-                object_from_mesh(
-                    spec.pop("path"),
-                    spec.pop("name"),
-                    spec.pop("material"),
-                    num_points=num_points,
-                    **spec,
-                )
-            )
-        else:
-            raise TypeError(
-                f"objects entries must be names, ObjectModel or mappings, got {type(spec).__name__}"
-            )
-    names = [o.name for o in out]
-    ids = [o.obj_id for o in out]
-    if len(set(names)) != len(names) or len(set(ids)) != len(ids):
-        raise ValueError(
-            f"object names and ids must be unique, got names {names} and ids {ids}"
-        )
-    return out
 
 
 def frame_uniform(seed: int, obj: str, im_id: int, stream: int = 0) -> float:
@@ -650,6 +597,7 @@ def write_dataset(
 
     Example:
         >>> import tempfile
+        >>> from pppkit.sim import DEFAULT_CAMERA
         >>> out = write_dataset(tempfile.mkdtemp(), ["can"], num_frames=2, camera=DEFAULT_CAMERA.scaled(0.1), progress=False)
         >>> out["rendered"], out["skipped"]
         (2, 0)
@@ -660,9 +608,7 @@ def write_dataset(
     if workers < 0:
         raise ValueError(f"workers must be >= 0, got {workers}")
     make_split(0, split, seed, "", val_fraction)  # check the fractions before rendering
-    if isinstance(camera, Mapping):
-        camera = Camera(**camera)
-    camera = camera or DEFAULT_CAMERA
+    camera = Camera.from_any(camera)
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
     _claim_root(root, render_fingerprint(objs, camera, config, seed, split, val_fraction, write_depth), overwrite)

@@ -21,14 +21,9 @@ def camera_from_config(camera: Mapping[str, Any] | None) -> Any:
         >>> camera_from_config({"scale": 0.5}).width
         306
     """
-    from pppkit.data import DEFAULT_CAMERA, Camera
+    from pppkit.sim import Camera
 
-    if camera is None:
-        return DEFAULT_CAMERA
-    cfg = dict(camera)
-    scale = float(cfg.pop("scale", 1.0))
-    base = Camera(**cfg) if cfg else DEFAULT_CAMERA
-    return base.scaled(scale) if scale != 1.0 else base
+    return Camera.from_any(camera)
 
 
 def ensure_dataset(data_cfg: Mapping[str, Any], *, force: bool = False, progress: bool = True) -> Path | None:

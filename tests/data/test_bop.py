@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 from pppkit.data import BOP_TARGETS, PolarPoseDataset, load_bop_scene, load_split, read_image, write_bop_dataset
-from pppkit.data.zoo import get_object
+from pppkit.sim import get_object
 from pppkit.io import bop_rows, load_scene_camera, load_scene_gt, load_scene_gt_info, save_bop_detections, write_bop_results
 
 

@@ -6,17 +6,17 @@ import trimesh
 
 from scipy.spatial.transform import Rotation
 
-from pppkit.data import (
+from pppkit.sim import (
     DEFAULT_CAMERA,
     OBJECT_NAMES,
     Material,
-    ObjectMeta,
     SceneConfig,
     corner_normals,
     get_object,
     object_from_mesh,
     render_frame,
 )
+from pppkit.data import ObjectMeta
 from pppkit.losses import symmetry_transforms
 
 HALF = DEFAULT_CAMERA.scaled(0.5)  # 306 x 256: the can is about 80 px tall at 0.3 m

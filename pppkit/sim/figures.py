@@ -1,6 +1,6 @@
 """Example figures of the simulator (the images of ``docs/simulator.md``).
 
-``python -m pppkit.data.figures docs/images`` renders one frame per material class and writes,
+``python -m pppkit.sim.figures docs/images`` renders one frame per material class and writes,
 per object, a strip of the ROI: the four polarised images (0/45/90/135 deg, gamma-encoded for
 display), AOLP (hue), DOLP (colour map, 0..0.5), GT normals and GT NOCS.
 """
@@ -16,8 +16,8 @@ import torch
 
 from pppkit.polar import aolp, dolp, stokes_from_intensities
 
-from .raycast import DEFAULT_CAMERA, Camera
-from .simulator import Frame, render_frame
+from .camera import DEFAULT_CAMERA, Camera
+from .render import Frame, render_frame
 
 __all__ = ["frame_panels", "save_material_figures"]
 

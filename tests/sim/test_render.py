@@ -3,18 +3,18 @@ import pytest
 import torch
 import trimesh
 
-from pppkit.data import (
+from pppkit.sim import (
     Body,
     Material,
     SceneConfig,
     cast_rays,
     fresnel_reflectance,
+    fresnel_rs_rp,
     get_object,
     object_from_mesh,
     pixel_rays,
     render_frame,
 )
-from pppkit.data.simulator import fresnel_rs_rp
 from pppkit.polar import (
     PolarPriors,
     dolp,
@@ -322,7 +322,7 @@ def test_dolp_margin_over_background(name):
 
 
 def test_raw_mosaic_output():
-    from pppkit.data import Camera
+    from pppkit.sim import Camera
     from pppkit.polar import demosaic
 
     cam = Camera(152, 128, 87.86, 87.87, 75.8, 62.7)
@@ -359,7 +359,7 @@ def test_rendering_restores_blas_and_torch_threads():
 
 
 def test_upright_rotation_geometry():
-    from pppkit.data.simulator import upright_rotation
+    from pppkit.sim import upright_rotation
 
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -375,8 +375,7 @@ def test_upright_rotation_geometry():
 
 
 def test_upright_scenes_keep_the_sampled_elevation_range():
-    from pppkit.data import SceneConfig, get_object
-    from pppkit.data.simulator import sample_scene
+    from pppkit.sim import SceneConfig, get_object, sample_scene
 
     config = SceneConfig(rotation="upright", elevation=(np.radians(20), np.radians(60)), roll=np.radians(10))
     obj = get_object("teapot")

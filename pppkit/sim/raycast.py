@@ -2,99 +2,23 @@
 
 Embree (embreex) finds the first triangle along each ray and returns its barycentric coordinates
 and hit distance in float32 (relative error ~1e-7: below a micrometre at these scales, a few
-micrometres at grazing incidence; tests/data/test_raycast.py compares with a float64 reference);
+micrometres at grazing incidence; tests/sim/test_raycast.py compares with a float64 reference);
 hit points, normals and NOCS are interpolated from them in float64. Rays are cast in the model frame of each body, so a mesh's Embree scene is built once
 (:class:`MeshIntersector`) and reused across poses.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import trimesh
 
-from .zoo import corner_normals
+from .camera import Camera
+from .mesh import corner_normals
 
-__all__ = [
-    "DEFAULT_CAMERA",
-    "Body",
-    "Camera",
-    "MeshIntersector",
-    "RayHits",
-    "cast_rays",
-    "pixel_rays",
-]
-
-
-@dataclass(frozen=True)
-class Camera:
-    """Pinhole camera (OpenCV convention, pixel centres at integer coordinates).
-
-    Defaults are the paper's polarisation camera: 612x512, fx 351.45, fy 351.48, cx 303.65, cy 251.42.
-
-    Example:
-        >>> cam = DEFAULT_CAMERA.scaled(0.25)
-        >>> cam.width, cam.height, round(cam.fx, 4)
-        (153, 128, 87.8625)
-    """
-
-    width: int = 612
-    height: int = 512
-    fx: float = 351.45
-    fy: float = 351.48
-    cx: float = 303.65
-    cy: float = 251.42
-
-    @property
-    def K(self) -> np.ndarray:
-        """``(3, 3)`` float64 intrinsic matrix."""
-        return np.array(
-            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
-        )
-
-    def scaled(self, factor: float) -> Camera:
-        """The same camera resampled by ``factor`` (image size and intrinsics; pixel centres kept)."""
-        return Camera(
-            width=max(1, round(self.width * factor)),
-            height=max(1, round(self.height * factor)),
-            fx=self.fx * factor,
-            fy=self.fy * factor,
-            cx=(self.cx + 0.5) * factor - 0.5,
-            cy=(self.cy + 0.5) * factor - 0.5,
-        )
-
-    @classmethod
-    def from_K(cls, K: Any, width: int, height: int) -> Camera:
-        """Camera from a ``(3, 3)`` intrinsic matrix (no skew)."""
-        K = np.asarray(K, dtype=np.float64)
-        if K.shape != (3, 3):
-            raise ValueError(f"K must be (3, 3), got {K.shape}")
-        return cls(
-            int(width),
-            int(height),
-            float(K[0, 0]),
-            float(K[1, 1]),
-            float(K[0, 2]),
-            float(K[1, 2]),
-        )
-
-
-DEFAULT_CAMERA = Camera()
-
-
-@functools.lru_cache(maxsize=8)
-def pixel_rays(camera: Camera) -> np.ndarray:
-    """Unit camera-frame rays through all pixel centres ``(H, W, 3)`` float64 (cached, read-only)."""
-    u = (np.arange(camera.width) - camera.cx) / camera.fx
-    v = (np.arange(camera.height) - camera.cy) / camera.fy
-    d = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((1, 1))), axis=-1)
-    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
-    d.setflags(write=False)
-    return d
+__all__ = ["Body", "MeshIntersector", "RayHits", "cast_rays"]
 
 
 class MeshIntersector:

@@ -6,7 +6,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 from trimesh.ray.ray_triangle import RayMeshIntersector as NumpyIntersector
 
-from pppkit.data import Body, MeshIntersector, cast_rays, get_object
+from pppkit.sim import Body, MeshIntersector, cast_rays, get_object
 
 
 def _rays_at(mesh, n, rng):

@@ -1,16 +1,16 @@
-"""Object zoo: six procedural objects mirroring the paper's, and user meshes in any unit.
+"""Object zoo: six procedural objects mirroring the paper's, user meshes in any unit, and object specs resolved.
 
 Meshes are built with trimesh from revolution profiles, tori and extrusions (nothing downloaded),
 at realistic sizes in metres, centred on their tight bounding box (so NOCS ``x / extent + 0.5`` is
-in [0, 1]). Each object carries a :class:`~pppkit.data.materials.Material`, a BOP-style
+in [0, 1]). Each object carries a :class:`~pppkit.sim.materials.Material`, a BOP-style
 ``models_info`` entry (metres, ``unit: "m"``), and seeded surface points.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,14 +19,16 @@ import trimesh
 from scipy.spatial.distance import pdist
 
 from .materials import Material
+from .mesh import arc_tube, bend, corner_normals, densify, extrude_convex, revolve, sample_surface
+from .raycast import MeshIntersector
 
 __all__ = [
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
     "ObjectModel",
-    "corner_normals",
     "get_object",
     "object_from_mesh",
+    "resolve_objects",
 ]
 
 OBJECT_NAMES = ("cup", "teapot", "can", "fork", "knife", "bottle")
@@ -133,134 +135,16 @@ class ObjectModel:
 
     @property
     def intersector(self) -> Any:
-        """Cached :class:`~pppkit.data.raycast.MeshIntersector` of ``mesh`` (model frame)."""
+        """Cached :class:`~pppkit.sim.raycast.MeshIntersector` of ``mesh`` (model frame)."""
         if "intersector" not in self._cache:
-            from .raycast import MeshIntersector  # raycast imports this module
-
             self._cache["intersector"] = MeshIntersector(self.mesh, self.corner_normals)
         return self._cache["intersector"]
 
-    def sample_points(self, num: int, seed: int = 0) -> np.ndarray:
-        """Area-uniform surface points ``(num, 3)`` (metres), deterministic for a seed."""
-        return _sample_surface(self.mesh, num, seed)
-
-
-def corner_normals(
-    mesh: trimesh.Trimesh, crease_angle: float = math.radians(30.0)
-) -> np.ndarray:
-    """Per-corner vertex normals that stay smooth across gentle edges and sharp across creases.
-
-    Each corner's normal is the area-weighted mean of the normals of the faces sharing its vertex
-    whose normal is within ``crease_angle`` of the corner's own face normal.
-
-    Args:
-        mesh: triangle mesh with ``F`` faces.
-        crease_angle: edges with a dihedral angle above this stay sharp (radians).
-
-    Returns:
-        ``(F, 3, 3)`` unit normals, ``[f, c]`` for corner ``c`` of face ``f``.
-
-    Example:
-        >>> n = corner_normals(trimesh.creation.box((1.0, 1.0, 1.0)))
-        >>> bool(np.allclose(np.abs(n).max(-1), 1.0))  # box corners stay sharp
-        True
-    """
-    faces = mesh.faces
-    fn = mesh.face_normals
-    area = mesh.area_faces
-    num_f = len(faces)
-    corner_vertex = faces.reshape(-1)  # corner i = 3 f + c
-    corner_face = np.repeat(np.arange(num_f), 3)
-    # faces incident to each vertex, as CSR (vertex -> faces)
-    order = np.argsort(corner_vertex, kind="stable")
-    sorted_v = corner_vertex[order]
-    starts = np.searchsorted(sorted_v, np.arange(len(mesh.vertices)))
-    ends = np.searchsorted(sorted_v, np.arange(len(mesh.vertices)), side="right")
-    degree = (ends - starts)[corner_vertex]
-    pair_corner = np.repeat(np.arange(3 * num_f), degree)
-    offsets = np.arange(len(pair_corner)) - np.repeat(
-        np.cumsum(degree) - degree, degree
-    )
-    pair_face = corner_face[order[starts[corner_vertex[pair_corner]] + offsets]]
-    keep = np.einsum(
-        "ij,ij->i", fn[corner_face[pair_corner]], fn[pair_face]
-    ) >= math.cos(crease_angle)
-    acc = np.zeros((3 * num_f, 3))
-    np.add.at(acc, pair_corner[keep], fn[pair_face[keep]] * area[pair_face[keep], None])
-    norm = np.linalg.norm(acc, axis=1, keepdims=True)
-    acc = np.where(norm > 0, acc / np.maximum(norm, 1e-30), fn[corner_face])
-    return acc.reshape(num_f, 3, 3)
-
-
-def _sample_surface(mesh: trimesh.Trimesh, num: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    area = mesh.area_faces
-    face = rng.choice(len(area), size=num, p=area / area.sum())
-    r1, r2 = rng.random(num), rng.random(num)
-    s = np.sqrt(r1)
-    tri = mesh.triangles[face]
-    return (
-        tri[:, 0] * (1 - s)[:, None]
-        + tri[:, 1] * (s * (1 - r2))[:, None]
-        + tri[:, 2] * (s * r2)[:, None]
-    ).astype(np.float32)
-
-
-def _revolve(profile: list[tuple[float, float]], sections: int = 72) -> trimesh.Trimesh:
-    """Surface of revolution about +z of a (radius, height) profile from axis to axis."""
-    mesh = trimesh.creation.revolve(
-        np.asarray(profile, dtype=np.float64), sections=sections
-    )
-    if mesh.volume < 0:
-        mesh.invert()
-    return mesh
-
-
-def _densify(
-    profile: list[tuple[float, float]], step: float
-) -> list[tuple[float, float]]:
-    """Insert points so that profile segments are at most ``step`` long (smooth shading)."""
-    out = [profile[0]]
-    for a, b in itertools.pairwise(profile):
-        n = max(1, math.ceil(math.dist(a, b) / step))
-        out.extend(
-            (a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
-            for k in range(1, n + 1)
-        )
-    return out
-
-
-def _arc_tube(
-    major: float, minor: float, start: float, stop: float, sections: int = 40
-) -> trimesh.Trimesh:
-    """Part of a torus in the xz-plane (a handle), angles from +x toward +z."""
-    torus = trimesh.creation.torus(
-        major, minor, major_sections=sections * 2, minor_sections=24
-    )
-    torus.apply_transform(
-        trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0])
-    )
-    centers = torus.triangles_center
-    ang = np.arctan2(centers[:, 2], centers[:, 0])
-    keep = (ang >= start) & (ang <= stop)
-    part = torus.submesh([np.nonzero(keep)[0]], append=True)
-    return part
-
-
-def _extrude_convex(outline: np.ndarray, thickness: float) -> trimesh.Trimesh:
-    """Prism of a convex counter-clockwise polygon (x, y), centred in z."""
-    n = len(outline)
-    fan = np.stack([np.zeros(n - 2, int), np.arange(1, n - 1), np.arange(2, n)], axis=1)
-    prism = trimesh.creation.extrude_triangulation(outline, fan, thickness)
-    prism.apply_translation([0, 0, -thickness / 2])
-    if prism.volume < 0:
-        prism.invert()
-    return prism
 
 
 def _cup() -> trimesh.Trimesh:
     h, rb, rt, wall = 0.095, 0.034, 0.042, 0.003
-    profile = _densify(
+    profile = densify(
         [
             (0.0, 0.0),
             (rb, 0.0),
@@ -271,8 +155,8 @@ def _cup() -> trimesh.Trimesh:
         ],
         0.006,
     )
-    body = _revolve(profile)
-    handle = _arc_tube(0.03, 0.006, -math.pi / 2 + 0.3, math.pi / 2 - 0.3)
+    body = revolve(profile)
+    handle = arc_tube(0.03, 0.006, -math.pi / 2 + 0.3, math.pi / 2 - 0.3)
     handle.apply_translation([rt + 0.006, 0.0, h * 0.52])
     return trimesh.util.concatenate([body, handle])
 
@@ -290,13 +174,13 @@ def _teapot() -> trimesh.Trimesh:
         (0.008, 0.122),
         (0.0, 0.124),
     ]
-    body = _revolve(_densify(prof, 0.006))
+    body = revolve(densify(prof, 0.006))
     spout = trimesh.creation.cone(radius=0.014, height=0.09, sections=32)
     spout.apply_transform(
         trimesh.transformations.rotation_matrix(math.radians(55), [0, 1, 0])
     )
     spout.apply_translation([0.045, 0.0, 0.035])
-    handle = _arc_tube(0.035, 0.007, -math.pi / 2 - 0.1, math.pi / 2 + 0.1)
+    handle = arc_tube(0.035, 0.007, -math.pi / 2 - 0.1, math.pi / 2 + 0.1)
     handle.apply_transform(trimesh.transformations.rotation_matrix(math.pi, [0, 0, 1]))
     handle.apply_translation([-0.06, 0.0, 0.058])
     return trimesh.util.concatenate([body, spout, handle])
@@ -316,21 +200,12 @@ def _can() -> trimesh.Trimesh:
         (0.024, h - 0.004),
         (0.0, h - 0.004),
     ]
-    return _revolve(_densify(prof, 0.006))
-
-
-def _bend(mesh: trimesh.Trimesh, start: float, curvature: float) -> trimesh.Trimesh:
-    """Bend along +x beyond ``start`` (cutlery is not flat), after subdividing for smoothness."""
-    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.004)
-    v = v.copy()
-    d = np.clip(v[:, 0] - start, 0.0, None)
-    v[:, 2] += curvature * d**2
-    return trimesh.Trimesh(v, f, process=True)
+    return revolve(densify(prof, 0.006))
 
 
 def _fork() -> trimesh.Trimesh:
     # handle (x in [-0.10, 0.02]) tapering to the neck, then a head with four tines along +x
-    handle = _extrude_convex(
+    handle = extrude_convex(
         np.array(
             [
                 [-0.1, -0.005],
@@ -344,7 +219,7 @@ def _fork() -> trimesh.Trimesh:
         ),
         0.0028,
     )
-    head = _extrude_convex(
+    head = extrude_convex(
         np.array(
             [
                 [0.018, -0.003],
@@ -359,7 +234,7 @@ def _fork() -> trimesh.Trimesh:
     )
     tines = []
     for y in (-0.0095, -0.0032, 0.0032, 0.0095):
-        tine = _extrude_convex(
+        tine = extrude_convex(
             np.array(
                 [
                     [0.044, y - 0.0018],
@@ -372,11 +247,11 @@ def _fork() -> trimesh.Trimesh:
             0.0020,
         )
         tines.append(tine)
-    return _bend(trimesh.util.concatenate([handle, head, *tines]), 0.01, 0.9)
+    return bend(trimesh.util.concatenate([handle, head, *tines]), 0.01, 0.9)
 
 
 def _knife() -> trimesh.Trimesh:
-    handle = _extrude_convex(
+    handle = extrude_convex(
         np.array(
             [
                 [-0.11, -0.008],
@@ -396,7 +271,7 @@ def _knife() -> trimesh.Trimesh:
         for s in np.linspace(0, 1, 12)
     ]
     outline = np.array(edge + [(0.104, 0.008), (0.004, 0.008)])
-    blade = _extrude_convex(outline, 0.0016)
+    blade = extrude_convex(outline, 0.0016)
     return trimesh.util.concatenate([handle, blade])
 
 
@@ -427,7 +302,7 @@ def _bottle() -> trimesh.Trimesh:
         (r - 0.004 - wall, wall),
         (0.0, wall),
     ]
-    return _revolve(_densify(outer + inner, 0.006))
+    return revolve(densify(outer + inner, 0.006))
 
 
 _BUILDERS = {
@@ -492,7 +367,7 @@ def _make_model(
         extents=(mesh.bounds[1] - mesh.bounds[0]).astype(np.float32),
         diameter=info["diameter"],
         symmetric=bool(symmetries_continuous or symmetries_discrete),
-        points=_sample_surface(mesh, num_points, seed),
+        points=sample_surface(mesh, num_points, seed),
     )
 
 
@@ -615,3 +490,54 @@ def object_from_mesh(
         symmetries_continuous,
         symmetries_discrete,
     )
+
+
+def resolve_objects(
+    objects: Sequence[str | ObjectModel | Mapping[str, Any]] | str | None,
+    num_points: int = 1000,
+) -> list[ObjectModel]:
+    """Objects from zoo names, :class:`ObjectModel` instances or config mappings.
+
+    A mapping is ``{"name", "path", "unit", "material": {...}, optional "obj_id", "symmetries_*"}``
+    for :func:`object_from_mesh`.
+
+    Example:
+        >>> [o.obj_id for o in resolve_objects(["fork", "cup"])]
+        [4, 1]
+    """
+    if objects is None:
+        objects = OBJECT_NAMES
+    if isinstance(objects, str):
+        objects = [objects]
+    out = []
+    for spec in objects:
+        if isinstance(spec, ObjectModel):
+            out.append(spec)
+        elif isinstance(spec, str):
+            out.append(get_object(spec, num_points=num_points))
+        elif isinstance(spec, Mapping):
+            spec = dict(spec)
+            if "path" not in spec or "name" not in spec or "material" not in spec:
+                raise ValueError(
+                    f"object config needs 'name', 'path' and 'material', got keys {sorted(spec)}"
+                )
+            out.append(
+                object_from_mesh(
+                    spec.pop("path"),
+                    spec.pop("name"),
+                    spec.pop("material"),
+                    num_points=num_points,
+                    **spec,
+                )
+            )
+        else:
+            raise TypeError(
+                f"objects entries must be names, ObjectModel or mappings, got {type(spec).__name__}"
+            )
+    names = [o.name for o in out]
+    ids = [o.obj_id for o in out]
+    if len(set(names)) != len(names) or len(set(ids)) != len(ids):
+        raise ValueError(
+            f"object names and ids must be unique, got names {names} and ids {ids}"
+        )
+    return out
