@@ -43,13 +43,7 @@ from pppkit.sim import (
 
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
 from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
-from .datasets import (
-    SAMPLE_KEYS,
-    ObjectMeta,
-    PolarPoseDataset,
-    SimulatedPolarDataset,
-    make_sample,
-)
+from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .fingerprint import (
     DatasetMismatchError,
     fingerprint_diff,
@@ -58,18 +52,11 @@ from .fingerprint import (
     render_fingerprint,
     select_objects,
 )
-from .layout import (
-    decode_nocs,
-    decode_normals,
-    encode_nocs,
-    encode_normals,
-    load_split,
-    make_split,
-    read_image,
-    write_dataset,
-    write_frame,
-)
+from .layout import decode_nocs, decode_normals, encode_nocs, encode_normals, read_image
+from .samples import SAMPLE_KEYS, ObjectMeta, RoiConfig, clip_window, make_sample, roi_window
 from .sampling import EpochSampler, seed_from
+from .splits import load_split, make_split, with_validation
+from .writer import write_dataset, write_frame
 
 __all__ = [
     "AUGMENT_KEYS",
@@ -92,12 +79,14 @@ __all__ = [
     "PolarDataModule",
     "PolarPoseDataset",
     "ProceduralTexture",
+    "RoiConfig",
     "RayHits",
     "Scene",
     "SceneConfig",
     "SimulatedPolarDataset",
     "add_sensor_noise",
     "cast_rays",
+    "clip_window",
     "corner_normals",
     "decode_nocs",
     "decode_normals",
@@ -119,11 +108,13 @@ __all__ = [
     "render_frame",
     "render_scene",
     "resolve_objects",
+    "roi_window",
     "sample_environment",
     "sample_scene",
     "sample_texture",
     "seed_from",
     "select_objects",
+    "with_validation",
     "write_bop_dataset",
     "write_dataset",
     "write_frame",

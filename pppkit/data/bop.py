@@ -41,7 +41,8 @@ from pppkit.io import (
     save_scene_gt_info,
 )
 
-from .layout import ANGLE_SUFFIXES, load_split, read_image
+from .layout import ANGLE_SUFFIXES, read_image
+from .splits import load_split
 
 __all__ = ["BOP_TARGETS", "load_bop_scene", "write_bop_dataset"]
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import asdict
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -13,7 +14,8 @@ from torch.utils.data import DataLoader
 from .cache import FrameCache
 from .augment import PhotometricAugment
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
-from .layout import load_split, with_validation
+from .samples import RoiConfig
+from .splits import load_split, with_validation
 from pppkit.sim import Camera
 from .sampling import EpochSampler
 
@@ -26,7 +28,7 @@ class PolarDataModule(LightningDataModule):
     With ``root`` set, reads the on-disk layout (``split.json``: train / val / test). Validation
     uses the ``"val"`` frames, drawn from the training frames and disjoint from the frames fitted
     and from test; for a ``split.json`` without ``"val"`` (real data) they are derived from the
-    training frames by the same hash rule (:func:`~pppkit.data.layout.with_validation`,
+    training frames by the same hash rule (:func:`~pppkit.data.splits.with_validation`,
     ``val_fraction``) and left out of fitting. With ``root=None``, renders on the fly
     (``train_length`` / ``val_length`` / ``test_length`` samples, disjoint seeds).
 
@@ -128,15 +130,8 @@ class PolarDataModule(LightningDataModule):
             bool(pin_memory),
             int(seed),
         )
-        self.roi = {
-            "in_size": self.in_size,
-            "out_size": self.out_size,
-            "padding": float(padding),
-            "zoom_scale": tuple(float(z) for z in zoom_scale),
-            "zoom_shift": float(zoom_shift),
-            "bbox_jitter": float(bbox_jitter),
-            "num_points": int(num_points),
-        }
+        self.roi = RoiConfig(self.in_size, self.out_size, padding, tuple(zoom_scale), zoom_shift, bbox_jitter)
+        self.num_points = int(num_points)
         self.test_bbox, self.val_split = test_bbox, val_split
         self.test_detections = None if test_detections is None else str(test_detections)
         self.lengths = {
@@ -166,7 +161,8 @@ class PolarDataModule(LightningDataModule):
                 config=self.scene,
                 train=train,
                 augment=self.augment if train else None,
-                **self.roi,
+                num_points=self.num_points,
+                **asdict(self.roi),
             )
         split = "train" if train else (self.val_split if stage == "val" else "test")
         return PolarPoseDataset(
@@ -180,7 +176,8 @@ class PolarDataModule(LightningDataModule):
             min_visib_fract=0.0 if train else self.test_min_visib_fract,
             augment=self.augment if train else None,
             cache_bytes=self.cache if stage != "test" else 0,
-            **self.roi,
+            num_points=self.num_points,
+            **asdict(self.roi),
         )
 
     def setup(self, stage: str | None = None) -> None:
@@ -222,17 +219,7 @@ class PolarDataModule(LightningDataModule):
         metas: dict[int, Any] = {}
         for ds in self.datasets.values():
             metas.update(ds.metas)
-        return [
-            {
-                "obj_id": m.obj_id,
-                "name": m.name,
-                "eta": m.eta,
-                "extents": [float(v) for v in m.extents.tolist()],
-                "diameter": m.diameter,
-                "symmetric": m.symmetric,
-            }
-            for m in sorted(metas.values(), key=lambda m: m.obj_id)
-        ]
+        return [m.summary() for m in sorted(metas.values(), key=lambda m: m.obj_id)]
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train")

@@ -80,7 +80,7 @@ def render_fingerprint(
     Args:
         objects: the rendered objects.
         camera: the camera; config: the scene and sensor config.
-        seed: the render seed; split / val_fraction: the split fractions of :func:`~pppkit.data.layout.make_split`.
+        seed: the render seed; split / val_fraction: the split fractions of :func:`~pppkit.data.splits.make_split`.
         write_depth: whether ``depth/`` is written.
 
     Returns:

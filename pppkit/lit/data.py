@@ -85,14 +85,4 @@ def object_info(datamodule: Any) -> list[dict[str, Any]]:
     metas: dict[int, Any] = {}
     for ds in getattr(datamodule, "datasets", {}).values():
         metas.update(getattr(ds, "metas", {}))
-    return [
-        {
-            "obj_id": int(m.obj_id),
-            "name": str(m.name),
-            "eta": float(m.eta),
-            "extents": [float(v) for v in m.extents.tolist()],
-            "diameter": float(m.diameter),
-            "symmetric": bool(m.symmetric),
-        }
-        for m in sorted(metas.values(), key=lambda m: m.obj_id)
-    ]
+    return [m.summary() for m in sorted(metas.values(), key=lambda m: m.obj_id)]

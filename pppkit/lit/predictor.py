@@ -17,7 +17,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pppkit.geometry import bbox_to_roi, coordinate_map, crop_roi, roi_intrinsics
+from pppkit.data.samples import RoiConfig, clip_window
+from pppkit.geometry import coordinate_map, crop_roi, roi_intrinsics
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.inference import METHODS, RoiPrediction, predict_rois
 from pppkit.polar import PolarPriors, demosaic, sensor_counts, view_directions
@@ -123,6 +124,7 @@ class Predictor:
         self.methods = tuple(methods)
         self.ransac = dict(hp.get("pnp", {}).get("ransac", {}) if ransac is None else ransac)
         self.padding = float(padding)
+        self.roi = RoiConfig(self.in_size, self.out_size, self.padding)  # the test-time ROI of the datasets
         self.objects: dict[int, dict[str, Any]] = {int(o["obj_id"]): dict(o) for o in hp.get("objects", [])}
         extra = objects.values() if isinstance(objects, Mapping) else (objects or [])
         for o in extra:
@@ -158,8 +160,7 @@ class Predictor:
         _, C, H, W = quad.shape
         _check_boxes(boxes_t, H, W)
         K_t = torch.as_tensor(np.asarray(K, dtype=np.float32)).reshape(3, 3)[None].expand(N, 3, 3).contiguous()
-        center, size = bbox_to_roi(boxes_t, self.padding)
-        size = size.clamp_min(2.0)  # as the test-time data pipeline (make_sample) does
+        center, size = self.roi.square(boxes_t)  # as the test-time data pipeline (make_sample) does
         batch = {
             "quad": self._crop(quad.float().reshape(4 * C, H, W), boxes_t, center, size).reshape(N, 4, C, self.in_size, self.in_size),
             "eta": torch.tensor([float(self.objects[i]["eta"]) for i in ids]),
@@ -180,12 +181,10 @@ class Predictor:
         Sampling from the same window as :class:`~pppkit.data.PolarPoseDataset` (which caches only
         that window of a frame) keeps the Predictor's input bit-for-bit the evaluation's input.
         """
-        from pppkit.data.datasets import clip_window, roi_window
-
         _, H, W = image.shape
         rois = []
         for box, c, s in zip(boxes, center, size):
-            x0, y0, x1, y1 = clip_window(roi_window(box.numpy(), padding=self.padding), H, W)
+            x0, y0, x1, y1 = clip_window(self.roi.window(box.numpy()), H, W)
             local = c[None] - c.new_tensor((x0, y0))
             rois.append(crop_roi(image[None, :, y0:y1, x0:x1], local, s[None], self.in_size)[0])
         return torch.stack(rois)

@@ -6,7 +6,7 @@ import torch
 
 from pppkit.data import PolarDataModule, PolarPoseDataset
 from pppkit.data.cache import FrameCache
-from pppkit.data.datasets import make_sample
+from pppkit.data import make_sample
 
 ROI = {"in_size": 32, "out_size": 8, "zoom_scale": (0.5, 1.5), "zoom_shift": 0.3}
 
@@ -47,7 +47,7 @@ def test_window_sample_equals_the_full_frame_sample(small_dataset):
                 torch.from_numpy(fr["bbox"]),
                 ds.metas[fr["obj_id"]],
                 zoom_in=True,
-                padding=ds.padding,
+                padding=ds.roi.padding,
                 generator=ds._generator(index, epoch),
                 scene_id=fr["scene_id"],
                 im_id=fr["im_id"],

@@ -19,7 +19,7 @@ from pppkit.data import (
     render_frame,
     write_dataset,
 )
-from pppkit.data import layout as layout_mod
+from pppkit.data import writer as writer_mod
 from pppkit.io import (
     load_models_info,
     load_scene_camera,
@@ -240,7 +240,7 @@ def test_interrupted_render_resumes_without_duplicates(tmp_path, monkeypatch):
     ref = tmp_path / "ref"
     write_dataset(ref, ["fork"], num_frames=4, camera=CAM, progress=False)
     out = tmp_path / "out"
-    original = layout_mod.write_frame
+    original = writer_mod.write_frame
     calls = {"n": 0}
 
     def dying_write_frame(folder, im_id, frame, **kw):
@@ -253,10 +253,10 @@ def test_interrupted_render_resumes_without_duplicates(tmp_path, monkeypatch):
             raise _Interrupt
         return original(folder, im_id, frame, **kw)
 
-    monkeypatch.setattr(layout_mod, "write_frame", dying_write_frame)
+    monkeypatch.setattr(writer_mod, "write_frame", dying_write_frame)
     with pytest.raises(_Interrupt):
         write_dataset(out, ["fork"], num_frames=4, camera=CAM, progress=False)
-    monkeypatch.setattr(layout_mod, "write_frame", original)
+    monkeypatch.setattr(writer_mod, "write_frame", original)
     assert not (
         out / "fork" / "scene_gt.json"
     ).exists()  # nothing merged from an unfinished run

@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from pppkit.data import DEFAULT_CAMERA, PolarDataModule, PolarPoseDataset, load_split, make_split, write_dataset
-from pppkit.data.layout import frame_uniform, split_validation, with_validation
+from pppkit.data.splits import frame_uniform, split_validation, with_validation
 
 CAM = DEFAULT_CAMERA.scaled(0.1)
 

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from lit_support import TINY, compose
-from pppkit.data.layout import load_split
+from pppkit.data import load_split
 from pppkit.io import read_bop_results
 from pppkit.lit.data import build_datamodule
 from pppkit.lit.predictor import Predictor

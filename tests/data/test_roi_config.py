@@ -1,0 +1,71 @@
+"""RoiConfig: one ROI geometry for the datasets, the DataModule, the Predictor and the yaml defaults."""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+import pppkit
+from pppkit.data import PolarPoseDataset, RoiConfig, SimulatedPolarDataset, make_sample, roi_window
+from pppkit.data.datamodule import PolarDataModule
+from pppkit.lit.predictor import Predictor
+
+CONF = Path(pppkit.__file__).parent / "conf" / "data"
+
+
+def _defaults(fn) -> dict:
+    params = inspect.signature(fn).parameters
+    return {f.name: params[f.name].default for f in fields(RoiConfig) if f.name in params}
+
+
+@pytest.mark.parametrize("fn", [make_sample, PolarPoseDataset, SimulatedPolarDataset, PolarDataModule])
+def test_signature_defaults_are_the_config_defaults(fn):
+    want = asdict(RoiConfig())
+    got = {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in _defaults(fn).items()}
+    assert got == {k: want[k] for k in got} and len(got) == len(want)
+
+
+def test_predictor_padding_default_is_the_config_default():
+    assert inspect.signature(Predictor).parameters["padding"].default == RoiConfig().padding
+
+
+@pytest.mark.parametrize("name", ["layout.yaml", "online.yaml", "simulated.yaml"])
+def test_yaml_defaults_are_the_config_defaults(name):
+    cfg = yaml.safe_load((CONF / name).read_text())
+    want = asdict(RoiConfig())
+    for key in ("padding", "zoom_scale", "zoom_shift", "bbox_jitter"):
+        if key in cfg:
+            got = tuple(cfg[key]) if isinstance(cfg[key], list) else cfg[key]
+            assert got == want[key], (name, key)
+
+
+def test_square_and_window_match_make_sample():
+    roi = RoiConfig(in_size=32, out_size=8, bbox_jitter=0.1)
+    box = torch.tensor([40.0, 30.0, 20.0, 12.0])
+    gen = lambda: torch.Generator().manual_seed(3)  # noqa: E731
+    center, size = roi.square(box[None], generator=gen())
+    sample = make_sample(
+        torch.rand(4, 3, 96, 128), torch.ones(96, 128, dtype=torch.bool), torch.zeros(3, 96, 128),
+        torch.zeros(3, 96, 128), torch.eye(3), torch.tensor([0.0, 0.0, 0.5]),
+        torch.tensor([[100.0, 0, 64], [0, 100.0, 48], [0, 0, 1]]), box, _meta(),
+        in_size=32, out_size=8, bbox_jitter=0.1, generator=gen(),
+    )  # fmt: skip
+    assert torch.equal(sample["roi_center"], center[0]) and torch.equal(sample["roi_size"], size[0])
+    assert roi.window(box.numpy()) == roi_window(box.numpy(), bbox_jitter=0.1)
+
+
+def test_bad_sizes_name_the_arguments():
+    with pytest.raises(ValueError, match="in_size and out_size must be >= 1"):
+        RoiConfig(in_size=0)
+
+
+def _meta():
+    from pppkit.data import ObjectMeta
+    from pppkit.sim import get_object
+
+    return ObjectMeta.from_object(get_object("can", num_points=10))
