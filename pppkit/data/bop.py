@@ -41,7 +41,7 @@ from pppkit.io import (
     save_scene_gt_info,
 )
 
-from .layout import ANGLE_SUFFIXES, read_image
+from .layout import ANGLE_SUFFIXES, DEPTH_DIR, MASK_DIR, MASK_VISIB_DIR, POL_DIR, read_image
 from .splits import load_split
 
 __all__ = ["BOP_TARGETS", "load_bop_scene", "write_bop_dataset"]
@@ -75,6 +75,23 @@ def _scene_id(gt: dict[int, list[dict[str, Any]]], ids: Sequence[int], folder: P
     return obj_ids[0]
 
 
+def _copy_frame(folder: Path, im_id: int, scene: Path) -> list[np.ndarray]:
+    """Copy one frame's polarised images, masks and depth into a BOP scene, add its ``rgb``; return the images."""
+    pol_paths = [folder / POL_DIR / f"{im_id:06d}_{a}.png" for a in ANGLE_SUFFIXES]
+    pol = [read_image(p) for p in pol_paths]
+    for src in pol_paths:
+        _copy(src, scene / POL_DIR / src.name)
+    _write_image(scene / "rgb" / f"{im_id:06d}.png", _unpolarised(pol))
+    for kind in (MASK_DIR, MASK_VISIB_DIR):
+        src = folder / kind / f"{im_id:06d}.png"
+        if kind == MASK_VISIB_DIR or src.is_file():
+            _copy(src, scene / kind / f"{im_id:06d}_{0:06d}.png")
+    depth = folder / DEPTH_DIR / f"{im_id:06d}.png"
+    if depth.is_file():
+        _copy(depth, scene / DEPTH_DIR / depth.name)
+    return pol
+
+
 def write_bop_dataset(
     root: str | Path,
     out: str | Path,
@@ -102,7 +119,8 @@ def write_bop_dataset(
 
     Example:
         >>> import tempfile
-        >>> from pppkit.data import DEFAULT_CAMERA, write_dataset
+        >>> from pppkit.data import write_dataset
+        >>> from pppkit.sim import DEFAULT_CAMERA
         >>> src = tempfile.mkdtemp()
         >>> _ = write_dataset(src, ["can"], num_frames=2, split=0.5, camera=DEFAULT_CAMERA.scaled(0.1), progress=False)
         >>> summary = write_bop_dataset(src, tempfile.mkdtemp(), splits=("train", "test"))
@@ -147,18 +165,7 @@ def write_bop_dataset(
             for im_id in ids:
                 if len(gt[im_id]) != 1:
                     raise ValueError(f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)")
-                pol_paths = [folder / "pol" / f"{im_id:06d}_{a}.png" for a in ANGLE_SUFFIXES]
-                pol = [read_image(p) for p in pol_paths]
-                for src in pol_paths:
-                    _copy(src, scene / "pol" / src.name)
-                _write_image(scene / "rgb" / f"{im_id:06d}.png", _unpolarised(pol))
-                for kind in ("mask", "mask_visib"):
-                    src = folder / kind / f"{im_id:06d}.png"
-                    if kind == "mask_visib" or src.is_file():
-                        _copy(src, scene / kind / f"{im_id:06d}_{0:06d}.png")
-                depth = folder / "depth" / f"{im_id:06d}.png"
-                if depth.is_file():
-                    _copy(depth, scene / "depth" / depth.name)
+                pol = _copy_frame(folder, im_id, scene)
                 if camera is None:
                     K = cams[im_id]["K"]
                     camera = {"cx": float(K[0, 2]), "cy": float(K[1, 2]), "fx": float(K[0, 0]), "fy": float(K[1, 1]),

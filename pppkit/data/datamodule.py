@@ -3,21 +3,22 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import asdict
 from collections.abc import Mapping, Sequence
+from dataclasses import asdict
 from typing import Any
 
 import torch
 from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader
 
-from .cache import FrameCache
+from pppkit.sim import Camera
+
 from .augment import PhotometricAugment
+from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .samples import RoiConfig
-from .splits import load_split, with_validation
-from pppkit.sim import Camera
 from .sampling import EpochSampler
+from .splits import load_split, with_validation
 
 __all__ = ["PolarDataModule"]
 

@@ -20,7 +20,14 @@ import torch
 from torch import Tensor
 from torch.utils.data import Dataset, get_worker_info
 
-from pppkit.io import best_detection, load_bop_detections, load_models_info, load_scene_camera, load_scene_gt, load_scene_gt_info
+from pppkit.io import (
+    best_detection,
+    load_bop_detections,
+    load_models_info,
+    load_scene_camera,
+    load_scene_gt,
+    load_scene_gt_info,
+)
 from pppkit.sim import Camera, ObjectModel, SceneConfig, render_frame, resolve_objects
 
 from .augment import PhotometricAugment

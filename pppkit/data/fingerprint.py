@@ -23,9 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from pppkit.sim import Camera
-from pppkit.sim import RENDERER_VERSION, SceneConfig
-from pppkit.sim import ObjectModel
+from pppkit.sim import RENDERER_VERSION, Camera, ObjectModel, SceneConfig
 
 __all__ = [
     "FINGERPRINT_FILE",

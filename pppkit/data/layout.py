@@ -34,19 +34,22 @@ import numpy as np
 
 __all__ = [
     "ANGLE_SUFFIXES",
+    "DEPTH_DIR",
     "DEPTH_SCALE",
+    "FRAME_DIRS",
+    "MASK_DIR",
+    "MASK_VISIB_DIR",
+    "NOCS_DIR",
+    "NORMALS_DIR",
+    "POL_DIR",
+    "RECORDS_DIR",
     "decode_nocs",
     "decode_normals",
     "encode_nocs",
     "encode_normals",
-    "frame_uniform",
-    "load_split",
-    "make_split",
     "read_image",
-    "split_validation",
-    "with_validation",
-    "write_dataset",
-    "write_frame",
+    "write_json_atomic",
+    "write_png",
 ]
 
 ANGLE_SUFFIXES = ("0", "45", "90", "135")

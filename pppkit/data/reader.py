@@ -11,7 +11,16 @@ import numpy as np
 
 from pppkit.sim import OBJECT_MATERIALS, Material, ObjectModel, object_from_mesh
 
-from .layout import ANGLE_SUFFIXES, MASK_VISIB_DIR, NOCS_DIR, NORMALS_DIR, POL_DIR, decode_nocs, decode_normals, read_image
+from .layout import (
+    ANGLE_SUFFIXES,
+    MASK_VISIB_DIR,
+    NOCS_DIR,
+    NORMALS_DIR,
+    POL_DIR,
+    decode_nocs,
+    decode_normals,
+    read_image,
+)
 from .samples import ObjectMeta
 
 __all__ = ["decode_frame", "load_object_meta", "load_pred_boxes", "read_frame"]

@@ -27,7 +27,6 @@ from pppkit.io import (
     save_scene_gt,
     save_scene_gt_info,
 )
-
 from pppkit.sim import Camera, Frame, ObjectModel, SceneConfig, render_frame, resolve_objects
 
 from .fingerprint import (

@@ -10,7 +10,7 @@ from kornia.geometry.camera import project_points
 from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 from torch import Tensor
 
-from pppkit.geometry._checks import check_batch, check_positive_int, check_shape
+from pppkit._checks import check_batch, check_positive_int, check_shape
 from pppkit.geometry.roi import bbox_to_roi, coordinate_map, dynamic_zoom_in, roi_pixel_grid
 
 __all__ = ["render_box_nocs", "sample_box_views", "BoxViews"]

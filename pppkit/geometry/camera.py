@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from pppkit.geometry._checks import check_floating, check_shape
+from pppkit._checks import check_floating, check_shape
 
 __all__ = ["inverse_3x3"]
 

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from pppkit.geometry._checks import check_batch, check_floating, check_positive_int, check_shape
+from pppkit._checks import check_batch, check_floating, check_positive_int, check_shape
 
 __all__ = [
     "bbox_to_roi",

@@ -6,7 +6,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from pppkit.geometry._checks import check_floating, check_shape
+from pppkit._checks import check_floating, check_shape
 
 __all__ = [
     "rot6d_to_matrix",

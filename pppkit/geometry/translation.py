@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from pppkit.geometry._checks import check_batch, check_positive_int, check_shape
+from pppkit._checks import check_batch, check_positive_int, check_shape
 from pppkit.geometry.camera import inverse_3x3
 
 __all__ = ["site_encode", "site_decode"]

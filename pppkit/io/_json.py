@@ -9,16 +9,13 @@ from typing import Any
 
 import numpy as np
 
+from pppkit._units import BOP_UNITS, metres_per_unit
+
 PathLike = str | Path
-
-UNIT_TO_M = {"mm": 1e-3, "m": 1.0}
-
 
 def unit_scale(unit: str) -> float:
     """Metres per on-disk unit (``"mm"`` or ``"m"``)."""
-    if unit not in UNIT_TO_M:
-        raise ValueError(f"unit must be 'mm' or 'm', got {unit!r}")
-    return UNIT_TO_M[unit]
+    return metres_per_unit(unit, allowed=BOP_UNITS)
 
 
 def read_json(path: PathLike) -> Any:

@@ -17,7 +17,8 @@ from tqdm.auto import tqdm
 from pppkit.io import bop_dataset_name, bop_results_filename, bop_rows, write_bop_results
 from pppkit.lit.inference import METHODS, STAGES, RoiPrediction, predict_rois
 from pppkit.lit.pictures import draw_box_overlay, normals_to_rgb, overlay_title, save_overlays, save_sheet, to_display
-from pppkit.metrics import PoseEvaluator, add_or_adds
+from pppkit.lit.report import evaluator_markdown
+from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets, add_or_adds
 
 __all__ = ["EvalResult", "evaluate", "move_batch"]
 
@@ -32,7 +33,7 @@ class EvalResult:
             ``patch``, ``ransac``).
         num_rois: number of evaluated ROIs.
         files: name → path of what was written (BOP CSVs, pictures).
-        details_md: ``PoseEvaluator.to_markdown()`` (all figures, incl. MSSD / MSPD, 2D projection).
+        details_md: :func:`~pppkit.lit.report.evaluator_markdown` (all figures, incl. MSSD / MSPD, 2D projection).
         poses: solver → dict of stacked per-ROI arrays (``obj_id``, ``scene_id``, ``im_id``, ``R``, ``t``,
             ``success``), in dataset order; what the BOP CSV holds, before dropping failures.
     """
@@ -170,10 +171,7 @@ def evaluate(
         for stage, ms in pred.time_ms.items():
             stage_times[stage].append(ms)
         for method, res in pred.poses.items():
-            evaluator.update(
-                method, batch["obj_id"], res.R, res.t, res.success, batch["R"], batch["t"], batch["points"],
-                batch["diameter"], batch["symmetric"], batch["sym_R"], batch["sym_t"], batch["K"], time_ms=res.time_ms,
-            )
+            evaluator.update(method, PoseEstimates.from_result(res), PoseTargets.from_batch(batch))
             c = collected[method]
             c["obj_id"].append(_ids(batch, "obj_id", B))
             c["scene_id"].append(_ids(batch, "scene_id", B))
@@ -210,7 +208,7 @@ def evaluate(
         raise ValueError("evaluate: the test set yielded no ROIs")
     poses = {m: {k: torch.cat(v).numpy() for k, v in c.items()} for m, c in collected.items()}
     timing = {s: float(np.median(stage_times[s])) for s in STAGES if stage_times.get(s)}
-    result = EvalResult(metrics=evaluator.to_json(), timing_ms=timing, num_rois=seen, details_md=evaluator.to_markdown(), poses=poses)
+    result = EvalResult(metrics=evaluator.to_json(), timing_ms=timing, num_rois=seen, details_md=evaluator_markdown(evaluator), poses=poses)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)

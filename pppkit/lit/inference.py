@@ -96,6 +96,7 @@ def predict_rois(
     quad = batch["quad"]
     if quad.dim() != 5 or quad.shape[1] != 4:
         raise ValueError(f"batch['quad']: expected (B, 4, C, S, S), got {tuple(quad.shape)}")
+    net.check_inputs(quad, batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"])
     B = quad.shape[0]
     device = quad.device
     times: dict[str, float] = {}
@@ -107,7 +108,7 @@ def predict_rois(
     maps = net.decode(net.encode(quad, priors))
     t2 = _tick(device)
     head = net.pnp(net.pnp_input(maps, batch["coords2d"]), batch["extents"])
-    out = PPPNetOutput(maps.mask_logits, maps.normals, maps.nocs, head.rot6d, head.R_allo, head.site)
+    out = PPPNetOutput.from_parts(maps, head)
     t3 = _tick(device)
     times["priors"] = (t1 - t0) * 1e3 / B
     times["network"] = (t2 - t1) * 1e3 / B

@@ -7,11 +7,21 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pppkit.lit.evaluation import EvalResult
+if TYPE_CHECKING:
+    from pppkit.lit.evaluation import EvalResult
+    from pppkit.metrics import PoseEvaluator
 
-__all__ = ["METHOD_TITLES", "STAGE_TITLES", "build_report", "primary_score", "recall_table", "write_report"]
+__all__ = [
+    "METHOD_TITLES",
+    "STAGE_TITLES",
+    "build_report",
+    "evaluator_markdown",
+    "primary_score",
+    "recall_table",
+    "write_report",
+]
 
 METHOD_TITLES = {"patch": "Patch-PnP", "ransac": "RANSAC-PnP"}
 STAGE_TITLES = {"priors": "priors", "network": "network", "patch": "Patch-PnP", "ransac": "RANSAC-PnP"}
@@ -176,3 +186,52 @@ def _json_default(value: Any) -> Any:
     if hasattr(value, "tolist"):
         return value.tolist()
     return str(value)
+
+
+def evaluator_markdown(ev: PoseEvaluator) -> str:
+    """Markdown tables of a :class:`~pppkit.metrics.PoseEvaluator`'s results (rates in percent).
+
+    ADD(-S)@0.1d per object with the methods side by side, one detail table per method (counts,
+    recalls, rotation / translation errors, 5°5cm, projection, BOP average recalls, time), and the
+    normal errors when any were added.
+
+    Example:
+        >>> import torch
+        >>> from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
+        >>> ev = PoseEvaluator(methods=("patch",), object_names={1: "cup"}, bop_errors=False)
+        >>> R, t = torch.eye(3)[None], torch.tensor([[0.0, 0.0, 0.5]])
+        >>> K = torch.tensor([[[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]])
+        >>> targets = PoseTargets(torch.tensor([1]), R, t, torch.rand(1, 50, 3) * 0.1, torch.tensor([0.15]), torch.tensor([False]), K)
+        >>> ev.update("patch", PoseEstimates(R, t, torch.tensor([True])), targets)
+        >>> print(evaluator_markdown(ev).splitlines()[0])
+        ### ADD(-S) recall (%) at 0.1·d
+    """
+    res = ev.compute()
+    ids = sorted({o for r in res["methods"].values() for o in r["objects"]})
+    main_k = 0.1 if 0.1 in ev.thresholds else ev.thresholds[-1]
+    key = f"add_s@{main_k:g}d"
+    lines = [f"### ADD(-S) recall (%) at {main_k:g}·d", "", "| object | " + " | ".join(ev.methods) + " |", "|---|" + "---:|" * len(ev.methods)]
+    for o in ids:
+        cells = [_pct(res["methods"][m]["objects"][o][key]) if o in res["methods"][m]["objects"] else "–" for m in ev.methods]
+        lines.append(f"| {ev.object_names.get(o, str(o))} | " + " | ".join(cells) + " |")
+    lines.append("| **mean** | " + " | ".join(_pct(res["methods"][m]["mean"].get(key, math.nan)) for m in ev.methods) + " |")
+    cols = ["N", "fail"] + [f"ADD(-S)@{k:g}d" for k in ev.thresholds] + ["Re mean (°)", "Re med (°)", "te mean (cm)", "te med (cm)", "5°5cm", "Proj@5px"]
+    if ev.bop_errors:
+        cols += ["AR_MSSD", "AR_MSPD"]
+    cols.append("time (ms)")
+    for m in ev.methods:
+        lines += ["", f"### {m}", "", "| object | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+        r = res["methods"][m]
+        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in r["objects"].items()] + ([("**mean**", r["mean"])] if r["mean"] else []):
+            cells = [str(s["n"]), str(s["failures"])] + [_pct(s[f"add_s@{k:g}d"]) for k in ev.thresholds]
+            cells += [_num(s["re_mean"]), _num(s["re_median"]), _num(100 * s["te_mean"]), _num(100 * s["te_median"]), _pct(s["5deg5cm"]), _pct(s["proj@5px"])]
+            if ev.bop_errors:
+                cells += [_pct(s["ar_mssd"]), _pct(s["ar_mspd"])]
+            cells.append(_num(s["time_ms"], ".1f"))
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    normals = res["normals"]
+    if normals["all"]["pixels"]:
+        lines += ["", "### Normals", "", "| object | pixels | mean (°) | median (°) | <11.25° (%) | <22.5° (%) | <30° (%) |", "|---|---:|---:|---:|---:|---:|---:|"]
+        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in normals["objects"].items()] + [("**all**", normals["all"])]:
+            lines.append(f"| {name} | {s['pixels']} | {_num(s['mean'])} | {_num(s['median'])} | {_num(s['pct_11_25'], '.1f')} | {_num(s['pct_22_5'], '.1f')} | {_num(s['pct_30'], '.1f')} |")
+    return "\n".join(lines) + "\n"

@@ -6,16 +6,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from pppkit._checks import check_shape
+
 __all__ = ["GeometryLoss", "mask_loss", "nocs_loss", "normals_loss"]
 
 
 def _check_maps(channels: dict[str, tuple[Tensor, int]]) -> None:
+    """Check ``(B, c, H, W)`` maps of one batch and size."""
     ref = None
     for name, (x, c) in channels.items():
-        if not isinstance(x, Tensor):
-            raise TypeError(f"{name}: expected a Tensor, got {type(x).__name__}")
-        if x.ndim != 4 or x.shape[1] != c:
-            raise ValueError(f"{name}: expected shape (B, {c}, H, W), got {tuple(x.shape)}")
+        check_shape(x, name, ("B", c, "H", "W"))
         if ref is None:
             ref = (x.shape[0], *x.shape[2:])
         elif (x.shape[0], *x.shape[2:]) != ref:

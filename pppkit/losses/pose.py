@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from pppkit._checks import check as _check
+from pppkit._checks import check_shape
 
 __all__ = ["PoseLoss", "center_depth_loss", "point_matching_loss"]
 
@@ -94,20 +94,20 @@ def point_matching_loss(
         >>> float(point_matching_loss(flip, R, pts, torch.stack([torch.eye(3), flip[0]])[None]))
         0.0
     """
-    _check("R_pred", R_pred, (None, 3, 3))
+    check_shape(R_pred, "R_pred", (None, 3, 3))
     B = R_pred.shape[0]
-    _check("R_gt", R_gt, (B, 3, 3))
-    _check("points", points, (B, None, 3))
-    _check("sym_R", sym_R, (B, None, 3, 3))
-    _check("extents", extents, (B, 3))
+    check_shape(R_gt, "R_gt", (B, 3, 3))
+    check_shape(points, "points", (B, None, 3))
+    check_shape(sym_R, "sym_R", (B, None, 3, 3), optional=True)
+    check_shape(extents, "extents", (B, 3), optional=True)
     if (t_pred is None) != (t_gt is None):
         raise ValueError("t_pred and t_gt must be given together (translation-inclusive variant)")
-    _check("t_pred", t_pred, (B, 3))
-    _check("t_gt", t_gt, (B, 3))
+    check_shape(t_pred, "t_pred", (B, 3), optional=True)
+    check_shape(t_gt, "t_gt", (B, 3), optional=True)
     if sym_t is not None:
         if sym_R is None:
             raise ValueError("sym_t given without sym_R")
-        _check("sym_t", sym_t, (B, sym_R.shape[1], 3))
+        check_shape(sym_t, "sym_t", (B, sym_R.shape[1], 3), optional=True)
     with_t = t_pred is not None
     pred = _transform(R_pred, t_pred, points)  # (B, P, 3)
 
@@ -152,8 +152,8 @@ def center_depth_loss(site_pred: Tensor, site_gt: Tensor) -> tuple[Tensor, Tenso
         >>> round(float(c), 6), round(float(z), 6)
         (0.3, 0.5)
     """
-    _check("site_pred", site_pred, (None, 3))
-    _check("site_gt", site_gt, (site_pred.shape[0], 3))
+    check_shape(site_pred, "site_pred", (None, 3))
+    check_shape(site_gt, "site_gt", (site_pred.shape[0], 3))
     diff = (site_pred - site_gt).abs()
     return diff[:, :2].sum(-1).mean(), diff[:, 2].mean()
 

@@ -10,9 +10,10 @@ import torch
 from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 from torch import Tensor
 
+from pppkit._units import BOP_UNITS, metres_per_unit
+
 __all__ = ["pad_symmetries", "symmetry_transforms"]
 
-_UNIT_SCALE = {"mm": 1e-3, "m": 1.0}
 
 
 def _as_array(value: Any, shape: tuple[int, ...], name: str) -> Tensor:
@@ -68,9 +69,7 @@ def symmetry_transforms(
     if not max_step > 0:
         raise ValueError(f"max_step must be > 0, got {max_step}")
     unit = unit if unit is not None else str(info.get("unit", "mm"))
-    if unit not in _UNIT_SCALE:
-        raise ValueError(f"unit must be 'mm' or 'm', got {unit!r}")
-    scale = _UNIT_SCALE[unit]
+    scale = metres_per_unit(unit, allowed=BOP_UNITS)
 
     rot_d = [torch.eye(3, dtype=torch.float64)]
     trans_d = [torch.zeros(3, dtype=torch.float64)]

@@ -1,7 +1,7 @@
 """Pose and geometry metrics: ADD(-S), rotation/translation errors, MSSD/MSPD, normal errors, PoseEvaluator."""
 
 from .bop import MSPD_THRESHOLDS, MSSD_THRESHOLDS, average_recall, mspd, mssd
-from .evaluator import PoseEvaluator
+from .evaluator import PoseEstimates, PoseEvaluator, PoseTargets
 from .normals import NORMAL_THRESHOLDS, normal_angles, normal_errors, summarise_angles
 from .pose import (
     KDTREE_MIN_POINTS,
@@ -20,7 +20,9 @@ __all__ = [
     "MSPD_THRESHOLDS",
     "MSSD_THRESHOLDS",
     "NORMAL_THRESHOLDS",
+    "PoseEstimates",
     "PoseEvaluator",
+    "PoseTargets",
     "add",
     "add_or_adds",
     "add_s",

@@ -7,7 +7,8 @@ import math
 import torch
 from torch import Tensor
 
-from pppkit._checks import check, check_pose_pair
+from pppkit._checks import check_pose_pair, check_shape
+
 from .pose import _project
 
 __all__ = ["MSPD_THRESHOLDS", "MSSD_THRESHOLDS", "average_recall", "mspd", "mssd"]
@@ -50,10 +51,10 @@ def _symmetries(R_gt: Tensor, sym_R: Tensor | None, sym_t: Tensor | None) -> tup
         if sym_t is not None:
             raise ValueError("sym_t given without sym_R")
         sym_R = torch.eye(3, dtype=R_gt.dtype, device=R_gt.device).expand(B, 1, 3, 3)
-    check("sym_R", sym_R, (B, None, 3, 3))
+    check_shape(sym_R, "sym_R", (B, None, 3, 3), optional=True)
     if sym_t is None:
         sym_t = sym_R.new_zeros(B, sym_R.shape[1], 3)
-    check("sym_t", sym_t, (B, sym_R.shape[1], 3))
+    check_shape(sym_t, "sym_t", (B, sym_R.shape[1], 3), optional=True)
     return sym_R, sym_t
 
 
@@ -142,7 +143,7 @@ def mspd(
         tensor([100.])
     """
     B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
-    check("K", K, (B, 3, 3))
+    check_shape(K, "K", (B, 3, 3))
     sym_R, sym_t = _symmetries(R_gt, sym_R, sym_t)
     uv_pred, ok_pred = _project(points @ R_pred.transpose(1, 2) + t_pred.unsqueeze(1), K)
     R_s, t_s = _symmetric_gt_poses(R_gt, t_gt, sym_R, sym_t)
@@ -218,11 +219,11 @@ def average_recall(errors: Tensor, thresholds: Tensor, success: Tensor | None = 
         >>> average_recall(torch.tensor([0.5, 2.0]), torch.tensor([1.0, 3.0]))
         0.75
     """
-    check("errors", errors, (None,))
-    check("success", success, (errors.shape[0],))
+    check_shape(errors, "errors", (None,))
+    check_shape(success, "success", (errors.shape[0],), optional=True)
     if thresholds.ndim == 1:
         thresholds = thresholds.unsqueeze(0)
-    check("thresholds", thresholds, (None, None))
+    check_shape(thresholds, "thresholds", (None, None))
     if thresholds.shape[0] not in (1, errors.shape[0]):
         raise ValueError(f"thresholds: expected (T,) or ({errors.shape[0]}, T), got {tuple(thresholds.shape)}")
     if errors.shape[0] == 0:

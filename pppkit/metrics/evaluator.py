@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -11,12 +12,13 @@ from torch import Tensor
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
-from pppkit._checks import check, check_pose_pair
+from pppkit._checks import check_pose_pair, check_shape
+
 from .bop import MSPD_THRESHOLDS, MSSD_THRESHOLDS, average_recall, mspd, mssd
 from .normals import normal_angles, summarise_angles
 from .pose import add_or_adds, adds_recall, projection_error, rotation_error, translation_error
 
-__all__ = ["PoseEvaluator"]
+__all__ = ["PoseEstimates", "PoseEvaluator", "PoseTargets"]
 
 # Columns of one accumulated pose row (stored flattened: a rank without data contributes an empty 1-D tensor under DDP).
 _COLS = ("obj_id", "success", "err", "re", "te", "diameter", "mssd", "mspd", "proj", "time_ms")
@@ -40,12 +42,66 @@ def _mean(x: Tensor) -> float:
     return float(x.mean()) if x.numel() else math.nan
 
 
-def _pct(v: float) -> str:
-    return "–" if math.isnan(v) else f"{100.0 * v:.1f}"
+@dataclass(frozen=True)
+class PoseEstimates:
+    """One method's pose estimates for a batch of ``B`` ROIs.
+
+    Attributes:
+        R: (B, 3, 3) estimates (NaN allowed where ``success`` is False).
+        t: (B, 3) metres.
+        success: (B,) bool; non-finite estimates are failures too.
+        time_ms: (B,) run time per estimate, or None.
+    """
+
+    R: Tensor
+    t: Tensor
+    success: Tensor
+    time_ms: Tensor | None = None
+
+    @classmethod
+    def from_result(cls, result: Any) -> PoseEstimates:
+        """From any object with ``R``, ``t``, ``success`` and ``time_ms`` (e.g. :class:`~pppkit.pnp.PoseResult`)."""
+        return cls(result.R, result.t, result.success, getattr(result, "time_ms", None))
 
 
-def _num(v: float, fmt: str = ".2f") -> str:
-    return "–" if math.isnan(v) else format(v, fmt)
+@dataclass(frozen=True)
+class PoseTargets:
+    """Ground truth and object facts for a batch of ``B`` ROIs.
+
+    Attributes:
+        obj_id: (B,) object ids.
+        R, t: (B, 3, 3), (B, 3) ground-truth pose (metres).
+        points: (B, P, 3) model points, metres.
+        diameter: (B,) metres.
+        symmetric: (B,) bool (ADD-S instead of ADD).
+        K: (B, 3, 3) intrinsics.
+        sym_R, sym_t: (B, M, 3, 3), (B, M, 3) symmetries, or None (identity).
+    """
+
+    obj_id: Tensor
+    R: Tensor
+    t: Tensor
+    points: Tensor
+    diameter: Tensor
+    symmetric: Tensor
+    K: Tensor
+    sym_R: Tensor | None = None
+    sym_t: Tensor | None = None
+
+    @classmethod
+    def from_batch(cls, batch: Mapping[str, Tensor]) -> PoseTargets:
+        """From a batch of the datasets (keys of ``docs/architecture.md``)."""
+        return cls(
+            batch["obj_id"],
+            batch["R"],
+            batch["t"],
+            batch["points"],
+            batch["diameter"],
+            batch["symmetric"],
+            batch["K"],
+            batch.get("sym_R"),
+            batch.get("sym_t"),
+        )
 
 
 class PoseEvaluator(Metric):
@@ -59,7 +115,8 @@ class PoseEvaluator(Metric):
     (mean, px) and its 5 px recall; BOP MSSD and MSPD average recalls (thresholds
     :data:`MSSD_THRESHOLDS` · diameter and :data:`MSPD_THRESHOLDS` · ``image_width``/640); the mean
     time. ``"mean"`` averages each figure over objects (counts are summed). Rates are fractions in
-    [0, 1] (the Markdown table shows percent). :meth:`update_normals` adds normal-error pixels.
+    [0, 1]. :meth:`update_normals` adds normal-error pixels; :func:`pppkit.lit.report.evaluator_markdown`
+    formats the results as Markdown tables.
 
     States are lists reduced by concatenation, so under DDP every process's samples are gathered
     before :meth:`compute`; results do not depend on how the data was split into batches.
@@ -77,13 +134,12 @@ class PoseEvaluator(Metric):
         >>> R = torch.eye(3)[None].repeat(2, 1, 1); t = torch.tensor([[0.0, 0.0, 0.5]]).repeat(2, 1)
         >>> K = torch.tensor([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]]).repeat(2, 1, 1)
         >>> pts = torch.rand(2, 100, 3) * 0.1 - 0.05
-        >>> ev.update("patch", torch.tensor([1, 1]), R, t + torch.tensor([0.002, 0, 0]), torch.tensor([True, False]),
-        ...           R, t, pts, torch.full((2,), 0.15), torch.tensor([False, False]), None, None, K)
+        >>> estimates = PoseEstimates(R, t + torch.tensor([0.002, 0, 0]), torch.tensor([True, False]))
+        >>> targets = PoseTargets(torch.tensor([1, 1]), R, t, pts, torch.full((2,), 0.15), torch.tensor([False, False]), K)
+        >>> ev.update("patch", estimates, targets)
         >>> res = ev.compute()["methods"]["patch"]["objects"][1]
         >>> res["n"], res["failures"], res["add_s@0.1d"]
         (2, 1, 0.5)
-        >>> print(ev.to_markdown().splitlines()[0])
-        ### ADD(-S) recall (%) at 0.1·d
     """
 
     is_differentiable = False
@@ -120,45 +176,41 @@ class PoseEvaluator(Metric):
     def update(  # type: ignore[override]
         self,
         method: str,
-        obj_id: Tensor,
-        R_pred: Tensor,
-        t_pred: Tensor,
-        success: Tensor,
-        R_gt: Tensor,
-        t_gt: Tensor,
-        points: Tensor,
-        diameter: Tensor,
-        symmetric: Tensor,
-        sym_R: Tensor | None,
-        sym_t: Tensor | None,
-        K: Tensor,
+        estimates: PoseEstimates | Any,
+        targets: PoseTargets | Mapping[str, Tensor] | Tensor,
+        *positional: Any,
         time_ms: Tensor | None = None,
     ) -> None:
         """Add a batch of estimates of one method.
 
         Args:
             method: one of ``methods``.
-            obj_id: (B,) object ids.
-            R_pred: (B, 3, 3) estimates (NaN allowed where ``success`` is False).
-            t_pred: (B, 3) metres.
-            success: (B,) bool; non-finite estimates are failures too.
-            R_gt: (B, 3, 3).
-            t_gt: (B, 3).
-            points: (B, P, 3) model points, metres.
-            diameter: (B,) metres.
-            symmetric: (B,) bool (ADD-S instead of ADD).
-            sym_R: (B, M, 3, 3) symmetries or ``None`` (identity).
-            sym_t: (B, M, 3) or ``None``.
-            K: (B, 3, 3) intrinsics.
-            time_ms: (B,) run time per estimate or ``None``.
+            estimates: :class:`PoseEstimates`, or a :class:`~pppkit.pnp.PoseResult`.
+            targets: :class:`PoseTargets`, or a dataset batch (:meth:`PoseTargets.from_batch`).
+            positional / time_ms: the older positional form ``update(method, obj_id, R_pred, t_pred,
+                success, R_gt, t_gt, points, diameter, symmetric, sym_R, sym_t, K, time_ms=None)``.
         """
+        if isinstance(estimates, Tensor):
+            estimates, targets = _from_positional(estimates, targets, *positional, time_ms=time_ms)
+        elif positional or time_ms is not None:
+            raise TypeError("update(method, estimates, targets): time_ms belongs to the estimates")
+        if not isinstance(estimates, PoseEstimates):
+            estimates = PoseEstimates.from_result(estimates)
+        if isinstance(targets, Mapping):
+            targets = PoseTargets.from_batch(targets)
+        self._add(method, estimates, targets)
+
+    def _add(self, method: str, est: PoseEstimates, gt: PoseTargets) -> None:
+        R_pred, t_pred, success, time_ms = est.R, est.t, est.success, est.time_ms
+        obj_id, R_gt, t_gt, points, diameter = gt.obj_id, gt.R, gt.t, gt.points, gt.diameter
+        symmetric, sym_R, sym_t, K = gt.symmetric, gt.sym_R, gt.sym_t, gt.K
         if method not in self.methods:
             raise ValueError(f"method: expected one of {self.methods}, got {method!r}")
         B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
         for name, x in (("obj_id", obj_id), ("success", success), ("diameter", diameter), ("symmetric", symmetric), ("time_ms", time_ms)):
-            check(name, x, (B,))
-        check("K", K, (B, 3, 3))
-        check("sym_R", sym_R, (B, None, 3, 3))
+            check_shape(x, name, (B,), optional=True)
+        check_shape(K, "K", (B, 3, 3))
+        check_shape(sym_R, "sym_R", (B, None, 3, 3), optional=True)
         ok = success.to(torch.bool) & R_pred.isfinite().all(-1).all(-1) & t_pred.isfinite().all(-1)
         rows = torch.full((B, len(_COLS)), math.nan, dtype=torch.float64, device=R_pred.device)
         rows[:, _C["obj_id"]] = obj_id.to(torch.float64)
@@ -185,7 +237,7 @@ class PoseEvaluator(Metric):
     def update_normals(self, obj_id: Tensor, pred: Tensor, gt: Tensor, mask: Tensor) -> None:
         """Add normal-error pixels: pred/gt (B, 3, H, W), mask (B, 1, H, W) (> 0.5 counts), obj_id (B,)."""
         angles_per_px = normal_angles(pred, gt, mask)
-        check("obj_id", obj_id, (pred.shape[0],))
+        check_shape(obj_id, "obj_id", (pred.shape[0],))
         counts = (mask[:, 0] > 0.5).flatten(1).sum(1)
         ids = obj_id.to(angles_per_px.dtype).repeat_interleave(counts.to(angles_per_px.device))
         self.normal_rows.append(torch.stack([ids, angles_per_px], 1).reshape(-1).to(self.dtype))
@@ -272,34 +324,24 @@ class PoseEvaluator(Metric):
         out["settings"] = {"thresholds": list(self.thresholds), "image_width": self.image_width, "units": "rates in [0, 1], re deg, te m, proj px, time ms"}
         return out
 
-    def to_markdown(self) -> str:
-        """Markdown tables: ADD(-S)@0.1d per object with methods side by side, one detail table per method, normals."""
-        res = self.compute()
-        ids = sorted({o for r in res["methods"].values() for o in r["objects"]})
-        main_k = 0.1 if 0.1 in self.thresholds else self.thresholds[-1]
-        key = f"add_s@{main_k:g}d"
-        lines = [f"### ADD(-S) recall (%) at {main_k:g}·d", "", "| object | " + " | ".join(self.methods) + " |", "|---|" + "---:|" * len(self.methods)]
-        for o in ids:
-            cells = [_pct(res["methods"][m]["objects"][o][key]) if o in res["methods"][m]["objects"] else "–" for m in self.methods]
-            lines.append(f"| {self._object_name(o)} | " + " | ".join(cells) + " |")
-        lines.append("| **mean** | " + " | ".join(_pct(res["methods"][m]["mean"].get(key, math.nan)) for m in self.methods) + " |")
-        cols = ["N", "fail"] + [f"ADD(-S)@{k:g}d" for k in self.thresholds] + ["Re mean (°)", "Re med (°)", "te mean (cm)", "te med (cm)", "5°5cm", "Proj@5px"]
-        if self.bop_errors:
-            cols += ["AR_MSSD", "AR_MSPD"]
-        cols.append("time (ms)")
-        for m in self.methods:
-            lines += ["", f"### {m}", "", "| object | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
-            r = res["methods"][m]
-            for name, s in [(self._object_name(o), v) for o, v in r["objects"].items()] + ([("**mean**", r["mean"])] if r["mean"] else []):
-                cells = [str(s["n"]), str(s["failures"])] + [_pct(s[f"add_s@{k:g}d"]) for k in self.thresholds]
-                cells += [_num(s["re_mean"]), _num(s["re_median"]), _num(100 * s["te_mean"]), _num(100 * s["te_median"]), _pct(s["5deg5cm"]), _pct(s["proj@5px"])]
-                if self.bop_errors:
-                    cells += [_pct(s["ar_mssd"]), _pct(s["ar_mspd"])]
-                cells.append(_num(s["time_ms"], ".1f"))
-                lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        normals = res["normals"]
-        if normals["all"]["pixels"]:
-            lines += ["", "### Normals", "", "| object | pixels | mean (°) | median (°) | <11.25° (%) | <22.5° (%) | <30° (%) |", "|---|---:|---:|---:|---:|---:|---:|"]
-            for name, s in [(self._object_name(o), v) for o, v in normals["objects"].items()] + [("**all**", normals["all"])]:
-                lines.append(f"| {name} | {s['pixels']} | {_num(s['mean'])} | {_num(s['median'])} | {_num(s['pct_11_25'], '.1f')} | {_num(s['pct_22_5'], '.1f')} | {_num(s['pct_30'], '.1f')} |")
-        return "\n".join(lines) + "\n"
+
+def _from_positional(
+    obj_id: Tensor,
+    R_pred: Tensor,
+    t_pred: Tensor,
+    success: Tensor,
+    R_gt: Tensor,
+    t_gt: Tensor,
+    points: Tensor,
+    diameter: Tensor,
+    symmetric: Tensor,
+    sym_R: Tensor | None,
+    sym_t: Tensor | None,
+    K: Tensor,
+    time_ms: Tensor | None = None,
+) -> tuple[PoseEstimates, PoseTargets]:
+    """The structured arguments of :meth:`PoseEvaluator.update`'s positional form."""
+    return (
+        PoseEstimates(R_pred, t_pred, success, time_ms),
+        PoseTargets(obj_id, R_gt, t_gt, points, diameter, symmetric, K, sym_R, sym_t),
+    )

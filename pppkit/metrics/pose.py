@@ -9,7 +9,7 @@ import torch
 from scipy.spatial import cKDTree
 from torch import Tensor
 
-from pppkit._checks import check, check_pose_pair
+from pppkit._checks import check_pose_pair, check_shape
 
 __all__ = [
     "add",
@@ -160,7 +160,7 @@ def add_or_adds(
         [0.0, 0.1414]
     """
     B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
-    check("symmetric", symmetric, (B,))
+    check_shape(symmetric, "symmetric", (B,))
     out = add(R_pred, t_pred, R_gt, t_gt, points)
     sym = symmetric.to(torch.bool)
     if sym.any():
@@ -186,9 +186,9 @@ def adds_recall(errors: Tensor, diameters: Tensor, k: float = 0.1, success: Tens
         ...             success=torch.tensor([True, True, False, True]))
         0.25
     """
-    check("errors", errors, (None,))
-    check("diameters", diameters, (errors.shape[0],))
-    check("success", success, (errors.shape[0],))
+    check_shape(errors, "errors", (None,))
+    check_shape(diameters, "diameters", (errors.shape[0],))
+    check_shape(success, "success", (errors.shape[0],), optional=True)
     if errors.shape[0] == 0:
         return math.nan
     hit = errors < k * diameters.to(errors)
@@ -213,9 +213,9 @@ def rotation_error(R_pred: Tensor, R_gt: Tensor, *, sym_R: Tensor | None = None)
         >>> rotation_error(Rz, torch.eye(3)[None])
         tensor([90.])
     """
-    check("R_pred", R_pred, (None, 3, 3))
-    check("R_gt", R_gt, (R_pred.shape[0], 3, 3))
-    check("sym_R", sym_R, (R_pred.shape[0], None, 3, 3))
+    check_shape(R_pred, "R_pred", (None, 3, 3))
+    check_shape(R_gt, "R_gt", (R_pred.shape[0], 3, 3))
+    check_shape(sym_R, "sym_R", (R_pred.shape[0], None, 3, 3), optional=True)
     gt = R_gt.unsqueeze(1) if sym_R is None else R_gt.unsqueeze(1) @ sym_R  # (B, M, 3, 3)
     trace = (R_pred.unsqueeze(1) * gt).sum(dim=(-1, -2))  # tr(R̂ᵀ G) = Σ R̂ ⊙ G
     cos = ((trace - 1.0) / 2.0).amax(dim=1)
@@ -232,8 +232,8 @@ def translation_error(t_pred: Tensor, t_gt: Tensor) -> Tensor:
         >>> translation_error(torch.tensor([[0.03, 0.04, 0.5]]), torch.tensor([[0.0, 0.0, 0.5]]))
         tensor([0.0500])
     """
-    check("t_pred", t_pred, (None, 3))
-    check("t_gt", t_gt, (t_pred.shape[0], 3))
+    check_shape(t_pred, "t_pred", (None, 3), optional=True)
+    check_shape(t_gt, "t_gt", (t_pred.shape[0], 3), optional=True)
     return torch.linalg.vector_norm(t_pred - t_gt, dim=-1)
 
 
@@ -280,7 +280,7 @@ def projection_error(R_pred: Tensor, t_pred: Tensor, R_gt: Tensor, t_gt: Tensor,
         tensor([5.])
     """
     B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
-    check("K", K, (B, 3, 3))
+    check_shape(K, "K", (B, 3, 3))
     uv_pred, ok_pred = _project(_transform(R_pred, t_pred, points), K)
     uv_gt, ok_gt = _project(_transform(R_gt, t_gt, points), K)
     dist = torch.linalg.vector_norm(uv_pred - uv_gt, dim=-1)

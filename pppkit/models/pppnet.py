@@ -88,6 +88,11 @@ class PPPNetOutput(NamedTuple):
     R_allo: Tensor
     site: Tensor
 
+    @classmethod
+    def from_parts(cls, maps: GeometryMaps, pose: PatchPnPOutput) -> PPPNetOutput:
+        """The output of the dense maps and Patch-PnP's pose (the one place that assembles it)."""
+        return cls(maps.mask_logits, maps.normals, maps.nocs, pose.rot6d, pose.R_allo, pose.site)
+
 
 class PPPNet(nn.Module):
     """PPP-Net and its ablation variants, composed from pppkit's blocks.
@@ -302,11 +307,11 @@ class PPPNet(nn.Module):
         Returns:
             :class:`PPPNetOutput`.
         """
-        self._check_inputs(quad, eta, coords2d, extents, K_roi)
+        self.check_inputs(quad, eta, coords2d, extents, K_roi)
         _warn_if_emulated_bf16(quad.device)
         maps = self.decode(self.encode(quad, self.compute_priors(quad, eta, K_roi)))
         pose = self.pnp(self.pnp_input(maps if pnp_maps is None else pnp_maps(maps), coords2d), extents)
-        return PPPNetOutput(maps.mask_logits, maps.normals, maps.nocs, pose.rot6d, pose.R_allo, pose.site)
+        return PPPNetOutput.from_parts(maps, pose)
 
     def infer(
         self,
@@ -339,7 +344,7 @@ class PPPNet(nn.Module):
         """
         if self.training:
             raise RuntimeError("PPPNet.infer needs eval mode: call .eval() first")
-        self._check_inputs(quad, eta, coords2d, extents, K_roi)
+        self.check_inputs(quad, eta, coords2d, extents, K_roi)
         if channels_last:
             # Outside inference mode: converted parameters must stay ordinary tensors for later training.
             self.to(memory_format=torch.channels_last)
@@ -351,7 +356,7 @@ class PPPNet(nn.Module):
                 features = self.decoder(self.encode(quad, priors))
             maps = self.heads(features.to(quad.dtype))
             pose = self.pnp(self.pnp_input(maps, coords2d), extents)
-        return PPPNetOutput(maps.mask_logits, maps.normals, maps.nocs, pose.rot6d, pose.R_allo, pose.site)
+        return PPPNetOutput.from_parts(maps, pose)
 
     def decode_pose(self, out: PPPNetOutput, K: Tensor, roi_center: Tensor, roi_size: Tensor) -> tuple[Tensor, Tensor]:
         """Egocentric pose from the network's output and the ROI in the full image.
@@ -367,9 +372,10 @@ class PPPNet(nn.Module):
         """
         return self.pnp.decode(PatchPnPOutput(out.rot6d, out.R_allo, out.site), K, roi_center, roi_size, self.out_size)
 
-    def _check_inputs(
+    def check_inputs(
         self, quad: Tensor, eta: Tensor | float, coords2d: Tensor, extents: Tensor, K_roi: Tensor | None
     ) -> None:
+        """Raise ``ValueError`` naming the argument unless the inputs of :meth:`forward` have its shapes."""
         S, s = self.in_size, self.out_size
         if quad.ndim != 5 or quad.shape[1:] != (4, self.image_channels, S, S):
             raise ValueError(f"quad must be (B, 4, {self.image_channels}, {S}, {S}), got {tuple(quad.shape)}")

@@ -9,7 +9,7 @@ from kornia.geometry.calibration import solve_pnp_dlt
 from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 from torch import Tensor
 
-from pppkit.geometry._checks import check_batch, check_floating, check_shape
+from pppkit._checks import check_batch, check_floating, check_shape
 from pppkit.pnp.result import PoseResult
 
 __all__ = ["dlt_pnp", "gauss_newton_refine", "reprojection_errors"]

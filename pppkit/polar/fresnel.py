@@ -15,6 +15,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from pppkit._checks import check_floating, check_tensor
+
 from ._math import as_eta, safe_div, safe_sqrt
 
 __all__ = [
@@ -29,10 +31,7 @@ __all__ = [
 
 
 def _check_float(x: Tensor, name: str) -> None:
-    if not isinstance(x, Tensor):
-        raise TypeError(f"{name} must be a Tensor, got {type(x).__name__}")
-    if not x.is_floating_point():
-        raise TypeError(f"{name} must be floating point, got {x.dtype}")
+    check_floating(check_tensor(x, name), name)
 
 
 def _dolp_diffuse_sc(s2: Tensor, c: Tensor, eta: float | Tensor) -> Tensor:

@@ -19,6 +19,8 @@ from functools import lru_cache
 import torch
 from torch import Tensor
 
+from pppkit._checks import check_floating, check_tensor
+
 from ._math import safe_div, safe_sqrt
 
 __all__ = [
@@ -86,10 +88,7 @@ def _is_default(key: tuple[float, ...]) -> bool:
 
 
 def _check_stack(x: Tensor, n: int | None, name: str) -> None:
-    if not isinstance(x, Tensor):
-        raise TypeError(f"{name} must be a Tensor, got {type(x).__name__}")
-    if not x.is_floating_point():
-        raise TypeError(f"{name} must be floating point, got {x.dtype}")
+    check_floating(check_tensor(x, name), name)
     if x.ndim < 2 or (n is not None and x.shape[1] != n):
         want = f"{n}" if n is not None else "N"
         raise ValueError(f"{name} must be (B, {want}, ...) e.g. (B, {want}, C, H, W), got {tuple(x.shape)}")

@@ -9,14 +9,16 @@ in [0, 1]). Each object carries a :class:`~pppkit.sim.materials.Material`, a BOP
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import trimesh
 from scipy.spatial.distance import pdist
+
+from pppkit._units import metres_per_unit
 
 from .materials import Material
 from .mesh import arc_tube, bend, corner_normals, densify, extrude_convex, revolve, sample_surface
@@ -71,15 +73,6 @@ OBJECT_MATERIALS: dict[str, Material] = {
 }
 
 _SYM_AXIS_Z = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
-_UNITS = {
-    "m": 1.0,
-    "dm": 0.1,
-    "cm": 0.01,
-    "mm": 1e-3,
-    "um": 1e-6,
-    "in": 0.0254,
-    "ft": 0.3048,
-}
 
 
 @dataclass(eq=False)
@@ -467,8 +460,7 @@ def object_from_mesh(
         [0.02, 0.04, 0.06]
     """
     path = Path(path)
-    if unit not in _UNITS:
-        raise ValueError(f"unit must be one of {sorted(_UNITS)}, got {unit!r}")
+    scale = metres_per_unit(unit)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: mesh file not found")
     try:
@@ -477,7 +469,7 @@ def object_from_mesh(
         raise ValueError(f"{path}: cannot read mesh ({err})") from err
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"{path}: no triangles found")
-    mesh.apply_scale(_UNITS[unit])
+    mesh.apply_scale(scale)
     if isinstance(material, dict):
         material = Material.from_dict(material)
     return _make_model(

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from pppkit.losses import pad_symmetries, symmetry_transforms
-from pppkit.metrics import PoseEvaluator
+from pppkit.lit.report import evaluator_markdown
+from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
 
 D = torch.float64
 N = 12
@@ -104,7 +105,7 @@ def test_identical_in_one_batch_or_many():
         for method in ("patch", "ransac"):
             _feed(ev, data, method, batch)
         _normals(ev, data, batch)
-        outs.append((json.dumps(ev.to_json(), sort_keys=True), ev.to_markdown()))
+        outs.append((json.dumps(ev.to_json(), sort_keys=True), evaluator_markdown(ev)))
     assert outs[0] == outs[1] == outs[2]
     # A different order changes only float summation order.
     ev = PoseEvaluator(object_names={1: "cup"})
@@ -137,7 +138,7 @@ def test_tables_and_json():
     ev = PoseEvaluator(object_names={1: "cup", 2: "can", 3: "ring"})
     _feed(ev, data, "patch", N)
     _normals(ev, data, N)
-    md = ev.to_markdown()
+    md = evaluator_markdown(ev)
     assert "| cup | 75.0 | – |" in md  # ransac not fed: a dash
     assert "### patch" in md and "### ransac" in md and "### Normals" in md
     js = ev.to_json()
@@ -217,4 +218,22 @@ def test_ddp_reduction_gloo(tmp_path):
 def test_object_names_with_string_keys():
     ev = PoseEvaluator(methods=("patch",), object_names={"1": "cup"})  # as from JSON / Hydra
     _feed(ev, _data(), "patch", N)
-    assert "| cup |" in ev.to_markdown() and "cup" in ev.to_json()["methods"]["patch"]["objects"]
+    assert "| cup |" in evaluator_markdown(ev) and "cup" in ev.to_json()["methods"]["patch"]["objects"]
+
+
+def test_structured_update_equals_the_positional_form():
+    data = _data()
+    positional = PoseEvaluator(methods=("patch",))
+    _feed(positional, data, "patch", 5)
+    structured = PoseEvaluator(methods=("patch",))
+    for start in range(0, N, 5):
+        sel = torch.arange(N)[start : start + 5]
+        d = {k: v[sel] for k, v in data.items()}
+        est = PoseEstimates(d["R_pred"], d["t_pred"], d["success"], d["time_ms"])
+        batch = {"obj_id": d["obj_id"], "R": d["R_gt"], "t": d["t_gt"], "points": d["points"], "diameter": d["diameter"],
+                 "symmetric": d["symmetric"], "K": d["K"], "sym_R": d["sym_R"], "sym_t": d["sym_t"]}  # fmt: skip
+        structured.update("patch", est, PoseTargets.from_batch(batch) if start else batch)
+    assert json.dumps(structured.to_json(), sort_keys=True) == json.dumps(positional.to_json(), sort_keys=True)
+    assert evaluator_markdown(structured) == evaluator_markdown(positional)
+    with pytest.raises(TypeError, match="time_ms belongs to the estimates"):
+        structured.update("patch", est, batch, time_ms=d["time_ms"])

@@ -7,7 +7,6 @@ raise ``RENDERER_VERSION`` (rendered bytes) and update the digests here on purpo
 from __future__ import annotations
 
 import hashlib
-import math
 
 import numpy as np
 import pytest
@@ -67,6 +66,10 @@ FRAMES = {
     ("bottle", 0): "df2e8ca5c29c2023",
     ("bottle", 1): "9a843f35788d2f60",
 }
+
+
+def test_every_zoo_object_is_pinned():
+    assert {name for name, _ in FRAMES} == set(OBJECT_NAMES)
 
 
 @pytest.mark.parametrize("name, seed", sorted(FRAMES))

@@ -3,6 +3,14 @@ import pytest
 import torch
 import trimesh
 
+from pppkit.polar import (
+    PolarPriors,
+    dolp,
+    dolp_specular,
+    rotate_to_optical_axis,
+    stokes_from_intensities,
+    view_directions,
+)
 from pppkit.sim import (
     Body,
     Material,
@@ -14,14 +22,6 @@ from pppkit.sim import (
     object_from_mesh,
     pixel_rays,
     render_frame,
-)
-from pppkit.polar import (
-    PolarPriors,
-    dolp,
-    dolp_specular,
-    rotate_to_optical_axis,
-    stokes_from_intensities,
-    view_directions,
 )
 
 from .conftest import SMALL, angle_deg, flip_azimuth
@@ -322,8 +322,8 @@ def test_dolp_margin_over_background(name):
 
 
 def test_raw_mosaic_output():
-    from pppkit.sim import Camera
     from pppkit.polar import demosaic
+    from pppkit.sim import Camera
 
     cam = Camera(152, 128, 87.86, 87.87, 75.8, 62.7)
     f = render_frame("cup", seed=0, camera=cam, config=SceneConfig(mosaic="rgb"))

@@ -3,9 +3,10 @@ import math
 import numpy as np
 import pytest
 import trimesh
-
 from scipy.spatial.transform import Rotation
 
+from pppkit.data import ObjectMeta
+from pppkit.losses import symmetry_transforms
 from pppkit.sim import (
     DEFAULT_CAMERA,
     OBJECT_NAMES,
@@ -16,8 +17,6 @@ from pppkit.sim import (
     object_from_mesh,
     render_frame,
 )
-from pppkit.data import ObjectMeta
-from pppkit.losses import symmetry_transforms
 
 HALF = DEFAULT_CAMERA.scaled(0.5)  # 306 x 256: the can is about 80 px tall at 0.3 m
 NO_CLUTTER = SceneConfig(num_clutter=(0, 0))
