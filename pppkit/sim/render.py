@@ -111,29 +111,6 @@ def _one_blas_thread(fn: Any) -> Any:
     return wrapper
 
 
-@functools.lru_cache(maxsize=1)
-def _blas_threads() -> Any:
-    from threadpoolctl import ThreadpoolController
-
-    return ThreadpoolController()
-
-
-def _one_blas_thread(fn: Any) -> Any:
-    """Run ``fn`` with one BLAS thread.
-
-    The simulator's BLAS calls are ``(N, 3) @ (3, 3)`` products that threads do not speed up,
-    while the idle threads' spin-waiting cost ~30 % more CPU per frame and take the cores of
-    parallel render workers.
-    """
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with _blas_threads().limit(limits=1, user_api="blas"):
-            return fn(*args, **kwargs)
-
-    return wrapper
-
-
 def _ground_truth(vis: Visibility, shaded: ShadedImage, camera: Camera) -> dict[str, Any]:
     """The :class:`Frame` fields of the ground truth: depth, masks, normals, NOCS, pose, boxes, counts."""
     H, W = camera.height, camera.width
