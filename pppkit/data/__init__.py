@@ -1,4 +1,7 @@
-"""pppkit.data: object zoo, polarimetric ray-cast simulator, dataset layout I/O, datasets, DataModule.
+"""pppkit.data: datasets of polarimetric frames — the on-disk layout, ROI samples, datasets and the DataModule.
+
+The simulator lives in :mod:`pppkit.sim`; its public names (``Camera``, ``get_object``,
+``render_frame``, ...) are re-exported here so older imports keep working.
 
 ``PolarDataModule`` (a Lightning ``LightningDataModule``) is imported lazily, so the rest of the
 package does not import Lightning.
@@ -8,21 +11,39 @@ from __future__ import annotations
 
 from typing import Any
 
-from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
-from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
-from .datasets import (
-    SAMPLE_KEYS,
-    ObjectMeta,
-    PolarPoseDataset,
-    SimulatedPolarDataset,
-    make_sample,
-)
-from .environment import (
+# the simulator's names, re-exported: pppkit.sim is their home
+from pppkit.sim import (
+    DEFAULT_CAMERA,
+    OBJECT_MATERIALS,
+    OBJECT_NAMES,
+    Body,
+    Camera,
     Environment,
+    Frame,
+    Material,
+    MeshIntersector,
+    ObjectModel,
     ProceduralTexture,
+    RayHits,
+    Scene,
+    SceneConfig,
+    cast_rays,
+    corner_normals,
+    fresnel_reflectance,
+    get_object,
+    object_from_mesh,
+    pixel_rays,
+    render_frame,
+    render_scene,
+    resolve_objects,
     sample_environment,
+    sample_scene,
     sample_texture,
 )
+
+from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
+from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
+from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .fingerprint import (
     DatasetMismatchError,
     fingerprint_diff,
@@ -31,46 +52,11 @@ from .fingerprint import (
     render_fingerprint,
     select_objects,
 )
-from .layout import (
-    decode_nocs,
-    decode_normals,
-    encode_nocs,
-    encode_normals,
-    load_split,
-    make_split,
-    read_image,
-    resolve_objects,
-    write_dataset,
-    write_frame,
-)
-from .materials import Material
-from .raycast import (
-    DEFAULT_CAMERA,
-    Body,
-    Camera,
-    MeshIntersector,
-    RayHits,
-    cast_rays,
-    pixel_rays,
-)
+from .layout import decode_nocs, decode_normals, encode_nocs, encode_normals, read_image
+from .samples import SAMPLE_KEYS, ObjectMeta, RoiConfig, clip_window, make_sample, roi_window
 from .sampling import EpochSampler, seed_from
-from .simulator import (
-    Frame,
-    Scene,
-    SceneConfig,
-    fresnel_reflectance,
-    render_frame,
-    render_scene,
-    sample_scene,
-)
-from .zoo import (
-    OBJECT_MATERIALS,
-    OBJECT_NAMES,
-    ObjectModel,
-    corner_normals,
-    get_object,
-    object_from_mesh,
-)
+from .splits import load_split, make_split, with_validation
+from .writer import write_dataset, write_frame
 
 __all__ = [
     "AUGMENT_KEYS",
@@ -93,12 +79,14 @@ __all__ = [
     "PolarDataModule",
     "PolarPoseDataset",
     "ProceduralTexture",
+    "RoiConfig",
     "RayHits",
     "Scene",
     "SceneConfig",
     "SimulatedPolarDataset",
     "add_sensor_noise",
     "cast_rays",
+    "clip_window",
     "corner_normals",
     "decode_nocs",
     "decode_normals",
@@ -120,11 +108,13 @@ __all__ = [
     "render_frame",
     "render_scene",
     "resolve_objects",
+    "roi_window",
     "sample_environment",
     "sample_scene",
     "sample_texture",
     "seed_from",
     "select_objects",
+    "with_validation",
     "write_bop_dataset",
     "write_dataset",
     "write_frame",

@@ -4,18 +4,21 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import asdict
 from typing import Any
 
 import torch
 from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader
 
-from .cache import FrameCache
+from pppkit.sim import Camera
+
 from .augment import PhotometricAugment
+from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
-from .layout import load_split, with_validation
-from .raycast import DEFAULT_CAMERA, Camera
+from .samples import RoiConfig
 from .sampling import EpochSampler
+from .splits import load_split, with_validation
 
 __all__ = ["PolarDataModule"]
 
@@ -26,7 +29,7 @@ class PolarDataModule(LightningDataModule):
     With ``root`` set, reads the on-disk layout (``split.json``: train / val / test). Validation
     uses the ``"val"`` frames, drawn from the training frames and disjoint from the frames fitted
     and from test; for a ``split.json`` without ``"val"`` (real data) they are derived from the
-    training frames by the same hash rule (:func:`~pppkit.data.layout.with_validation`,
+    training frames by the same hash rule (:func:`~pppkit.data.splits.with_validation`,
     ``val_fraction``) and left out of fitting. With ``root=None``, renders on the fly
     (``train_length`` / ``val_length`` / ``test_length`` samples, disjoint seeds).
 
@@ -48,7 +51,7 @@ class PolarDataModule(LightningDataModule):
             has no ``"val"``, in ``[0, 1)``.
         train_length / val_length / test_length: simulator sizes.
         camera / scene: simulator camera (``Camera`` or mapping; ``scale`` key resamples the default) and
-            :class:`~pppkit.data.simulator.SceneConfig` mapping.
+            :class:`~pppkit.sim.SceneConfig` mapping.
         persistent_workers: keep loader workers alive between epochs.
         test_min_visib_fract: on-disk validation/test instances less visible than this are left out
             (BOP's ``visib_gt_min``, 0.1), so pppkit's recalls count the targets BOP counts.
@@ -128,15 +131,8 @@ class PolarDataModule(LightningDataModule):
             bool(pin_memory),
             int(seed),
         )
-        self.roi = {
-            "in_size": self.in_size,
-            "out_size": self.out_size,
-            "padding": float(padding),
-            "zoom_scale": tuple(float(z) for z in zoom_scale),
-            "zoom_shift": float(zoom_shift),
-            "bbox_jitter": float(bbox_jitter),
-            "num_points": int(num_points),
-        }
+        self.roi = RoiConfig(self.in_size, self.out_size, padding, tuple(zoom_scale), zoom_shift, bbox_jitter)
+        self.num_points = int(num_points)
         self.test_bbox, self.val_split = test_bbox, val_split
         self.test_detections = None if test_detections is None else str(test_detections)
         self.lengths = {
@@ -144,7 +140,7 @@ class PolarDataModule(LightningDataModule):
             "val": int(val_length),
             "test": int(test_length),
         }
-        self.camera = self._camera(camera)
+        self.camera = Camera.from_any(camera)
         self.scene = dict(scene) if scene is not None else None
         self.persistent_workers = bool(persistent_workers)
         self.test_min_visib_fract = float(test_min_visib_fract)
@@ -153,14 +149,6 @@ class PolarDataModule(LightningDataModule):
         # one cache for train and val (the test split is read once); per worker process with workers
         self.cache = FrameCache(int(cache_bytes) // max(1, self.num_workers))
         self.datasets: dict[str, Any] = {}
-
-    @staticmethod
-    def _camera(camera: Camera | Mapping[str, Any] | None) -> Camera:
-        if camera is None or isinstance(camera, Camera):
-            return camera or DEFAULT_CAMERA
-        cfg = dict(camera)
-        scale = float(cfg.pop("scale", 1.0))
-        return Camera(**cfg).scaled(scale) if cfg else DEFAULT_CAMERA.scaled(scale)
 
     def _make(self, stage: str) -> Any:
         train = stage == "train"
@@ -174,7 +162,8 @@ class PolarDataModule(LightningDataModule):
                 config=self.scene,
                 train=train,
                 augment=self.augment if train else None,
-                **self.roi,
+                num_points=self.num_points,
+                **asdict(self.roi),
             )
         split = "train" if train else (self.val_split if stage == "val" else "test")
         return PolarPoseDataset(
@@ -188,7 +177,8 @@ class PolarDataModule(LightningDataModule):
             min_visib_fract=0.0 if train else self.test_min_visib_fract,
             augment=self.augment if train else None,
             cache_bytes=self.cache if stage != "test" else 0,
-            **self.roi,
+            num_points=self.num_points,
+            **asdict(self.roi),
         )
 
     def setup(self, stage: str | None = None) -> None:
@@ -230,17 +220,7 @@ class PolarDataModule(LightningDataModule):
         metas: dict[int, Any] = {}
         for ds in self.datasets.values():
             metas.update(ds.metas)
-        return [
-            {
-                "obj_id": m.obj_id,
-                "name": m.name,
-                "eta": m.eta,
-                "extents": [float(v) for v in m.extents.tolist()],
-                "diameter": m.diameter,
-                "symmetric": m.symmetric,
-            }
-            for m in sorted(metas.values(), key=lambda m: m.obj_id)
-        ]
+        return [m.summary() for m in sorted(metas.values(), key=lambda m: m.obj_id)]
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train")

@@ -23,9 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .raycast import Camera
-from .simulator import RENDERER_VERSION, SceneConfig
-from .zoo import ObjectModel
+from pppkit.sim import RENDERER_VERSION, Camera, ObjectModel, SceneConfig
 
 __all__ = [
     "FINGERPRINT_FILE",
@@ -80,7 +78,7 @@ def render_fingerprint(
     Args:
         objects: the rendered objects.
         camera: the camera; config: the scene and sensor config.
-        seed: the render seed; split / val_fraction: the split fractions of :func:`~pppkit.data.layout.make_split`.
+        seed: the render seed; split / val_fraction: the split fractions of :func:`~pppkit.data.splits.make_split`.
         write_depth: whether ``depth/`` is written.
 
     Returns:
@@ -88,7 +86,7 @@ def render_fingerprint(
         "mesh_sha256", "material"}}}``.
 
     Example:
-        >>> from pppkit.data import DEFAULT_CAMERA, get_object
+        >>> from pppkit.sim import DEFAULT_CAMERA, get_object
         >>> fp = render_fingerprint([get_object("can")], DEFAULT_CAMERA, SceneConfig(), 0, 0.1, 0.1, True)
         >>> sorted(fp), fp["camera"]["width"], fp["objects"]["can"]["material"]["kind"]
         (['camera', 'objects', 'renderer', 'scene', 'seed', 'split', 'write_depth'], 612, 'metal')
