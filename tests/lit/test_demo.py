@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from pppkit.lit.demo import run_demo
 
@@ -28,7 +29,12 @@ TINY_DEMO = [
 def demo(tmp_path_factory):
     root = tmp_path_factory.mktemp("demo")
     out = root / "out"
-    summary = run_demo(out, [f"data.root={root / 'data'}", *TINY_DEMO], steps=3, threads=1)
+    threads = torch.get_num_threads()
+    try:
+        # run_demo sets torch's thread count for the process; later tests compare results across processes
+        summary = run_demo(out, [f"data.root={root / 'data'}", *TINY_DEMO], steps=3, threads=1)
+    finally:
+        torch.set_num_threads(threads)
     return out, summary
 
 
