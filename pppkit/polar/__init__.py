@@ -18,7 +18,7 @@ from .normals import (
     rotate_to_optical_axis,
     view_directions,
 )
-from .priors import COMPILE_MIN_PIXELS, REC709_WEIGHTS, PolarPriors, PolarPriorsResult
+from .priors import COMPILE_MIN_PIXELS, PROJECTIONS, REC709_WEIGHTS, PolarPriors, PolarPriorsResult
 from .refractive import RefractiveIndexFit, estimate_refractive_index
 from .stokes import (
     DEFAULT_ANGLES,
@@ -37,6 +37,7 @@ __all__ = [
     "DEFAULT_ANGLES",
     "PATTERNS",
     "REC709_WEIGHTS",
+    "PROJECTIONS",
     "PolarPriors",
     "PolarPriorsResult",
     "RefractiveIndexFit",

@@ -24,10 +24,13 @@ from .stokes import (
     stokes_from_intensities,
 )
 
-__all__ = ["COMPILE_MIN_PIXELS", "REC709_WEIGHTS", "PolarPriors", "PolarPriorsResult"]
+__all__ = ["COMPILE_MIN_PIXELS", "PROJECTIONS", "REC709_WEIGHTS", "PolarPriors", "PolarPriorsResult"]
 
 COMPILE_MIN_PIXELS = 1 << 18
 """With ``compile=None``, inputs with at least this many pixels (B·H·W) use the torch.compile'd kernel."""
+
+PROJECTIONS = ("perspective", "orthographic")
+"""How PolarPriors measures the zenith: from each pixel's viewing ray, or from the optical axis."""
 
 REC709_WEIGHTS: tuple[float, float, float] = (0.2126, 0.7152, 0.0722)
 """Luminance weights of linear RGB (ITU-R BT.709), the default for C = 3."""
@@ -65,7 +68,11 @@ class PolarPriors(nn.Module):
     inverting the Fresnel DOLP with the refractive index η. The polarisation is computed on the
     luminance (Stokes vectors are linear, so this is the Stokes vector of the luminance); with
     ``per_channel=True`` AOLP and DOLP are returned per colour channel (normals still come from
-    the luminance). Without viewing rays the view is orthographic (the paper's assumption).
+    the luminance). ``projection`` says how the zenith is measured: ``"perspective"`` (default)
+    from each pixel's viewing ray when ``view_dirs`` are given (the normal is then rotated from the
+    optical axis onto the ray) and from the optical axis without them; ``"orthographic"`` from the
+    optical axis for every pixel, the classical assumption of shape from polarisation, whatever
+    ``view_dirs`` are passed (so a model that always passes its rays switches by this argument).
 
     Args:
         per_channel: return AOLP and DOLP per colour channel.
@@ -77,6 +84,7 @@ class PolarPriors(nn.Module):
             need no gradient through ``quad`` (the first call compiles, tens of seconds; a second shape
             once more, shape-generic);
             ``PPPKIT_COMPILE=0`` in the environment turns that off. The eager path computes the same.
+        projection: ``"perspective"`` or ``"orthographic"`` (see above).
 
     Example:
         >>> quad = torch.rand(2, 4, 3, 8, 8)
@@ -92,8 +100,12 @@ class PolarPriors(nn.Module):
         angles: Sequence[float] = DEFAULT_ANGLES,
         luminance_weights: Sequence[float] | None = None,
         compile: bool | None = None,
+        projection: str = "perspective",
     ) -> None:
         super().__init__()
+        if projection not in PROJECTIONS:
+            raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
+        self.projection = projection
         self.per_channel = bool(per_channel)
         self.angles = _angle_key(angles)
         stokes_from_intensities(torch.zeros(1, len(self.angles), 1), self.angles)  # validates the set
@@ -126,7 +138,7 @@ class PolarPriors(nn.Module):
                 channel-last input (more than 4 "channels" and a width of at most 4) is refused.
             eta: refractive index > 1: float or (B,).
             view_dirs: (B, 3, H, W) unit viewing rays (view_directions of the image's or ROI's
-                intrinsics); None = orthographic.
+                intrinsics); None = orthographic. Checked, then not used, with ``projection="orthographic"``.
 
         Returns:
             PolarPriorsResult.
@@ -143,6 +155,8 @@ class PolarPriors(nn.Module):
             )
         if view_dirs is not None:
             _check_dirs(view_dirs, (b, 3, h, w))
+            if self.projection == "orthographic":
+                view_dirs = None
         eta = as_eta(eta, quad[:, 0, 0])
         weights = self._weights(c, quad)
         pinv = None if _is_default(self.angles) else _design(self.angles)[1].to(device=quad.device, dtype=quad.dtype)

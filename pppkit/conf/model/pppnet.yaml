@@ -10,6 +10,7 @@ fusion: dual           # dual (two encoders, authors' design) | concat (one enco
 coord_channels: 2      # 2D coordinate map channels fed to Patch-PnP
 mask_attention: none   # none (paper) | mul (NOCS, normals x predicted mask) | concat (mask as a Patch-PnP channel)
 patch_pnp: null        # extra PatchPnP kwargs (hidden, num_convs, fc_dims, norm, ...); null = defaults
-priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true}
+priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true},
+                       # {projection: orthographic} (zenith from the optical axis instead of each pixel's ray)
 encoder_weights: null  # torchvision ResNet-18/34 state_dict file (ImageNet) for both encoders; null = random init
 channels_last: true    # NHWC weights/activations: no NCHW<->blocked reorders around each CPU convolution (same values)
