@@ -30,6 +30,7 @@ PRIMARY = {
     "pppkit-render": ("render", []),
     "pppkit-export": ("export", []),
     "pppkit-demo": ("train", ["experiment=demo"]),
+    "pppkit-study": ("study", []),
     "python -m pppkit.lit.demo": ("train", ["experiment=demo"]),
 }
 HYDRA_FLAGS = {"-m", "--multirun"}

@@ -9,7 +9,7 @@
 # Train overrides on the command line (trainer=..., data.num_workers=...) apply to every run.
 defaults:
   - train              # every key of pppkit-train: train overrides on the command line are checked here
-  - study: ???         # tiny | core | extended
+  - study: tiny        # tiny (the default: 2 runs x 2 steps, the machinery) | core | extended
   - _self_
   - override /experiment: demo   # the recipe of every run: demo (CPU) | paper (GPU, the paper's size)
 

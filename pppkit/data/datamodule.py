@@ -52,6 +52,9 @@ class PolarDataModule(LightningDataModule):
         persistent_workers: keep loader workers alive between epochs.
         test_min_visib_fract: on-disk validation/test instances less visible than this are left out
             (BOP's ``visib_gt_min``, 0.1), so pppkit's recalls count the targets BOP counts.
+        etas: the refractive index the priors get (``batch["eta"]``, the objects' ``eta``) instead of
+            each object's own (``models_info.json`` / the zoo), at training, validation and test: one
+            float for every object, or a mapping object name -> η; None = each object's own. On-disk data only.
         augment: photometric augmentation of the training samples only: a mapping of
             :class:`~pppkit.data.augment.PhotometricAugment` keys (``gain``, ``white_balance``,
             ``shot_noise``, ``read_noise``, ``bits``, ``prob``), or ``None`` for none.
@@ -99,8 +102,15 @@ class PolarDataModule(LightningDataModule):
         val_fraction: float = 0.1,
         cache_bytes: int = 4 * 2**30,
         augment: Mapping[str, Any] | None = None,
+        etas: float | Mapping[str, float] | None = None,
     ) -> None:
         super().__init__()
+        if etas is not None and root is None:
+            raise ValueError("etas: the refractive-index override applies to on-disk datasets (root=None simulates on the fly)")
+        values = [etas] if isinstance(etas, (int, float)) else list((etas or {}).values())
+        if any(not float(v) > 1.0 for v in values):
+            raise ValueError(f"etas: refractive indices must be > 1, got {etas!r}")
+        self.etas = etas
         if val_split not in ("val", "test"):
             raise ValueError(f"val_split must be 'val' or 'test', got {val_split!r}")
         if val_split == "test":
@@ -177,10 +187,16 @@ class PolarDataModule(LightningDataModule):
                 **self.roi,
             )
         split = "train" if train else (self.val_split if stage == "val" else "test")
+        ids = with_validation(load_split(self.root), self.val_fraction)[split]
+        etas = self.etas
+        if isinstance(etas, (int, float)):  # one index for every object of the split
+            names = [self.objects] if isinstance(self.objects, str) else (self.objects or ids)
+            etas = {str(name): float(etas) for name in names}
         return PolarPoseDataset(
             self.root,
-            with_validation(load_split(self.root), self.val_fraction)[split],
+            ids,
             self.objects,
+            etas=etas,
             train=train,
             bbox="gt" if train else self.test_bbox,
             detections=None if train else self.test_detections,

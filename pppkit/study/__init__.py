@@ -1,8 +1,8 @@
 """Studies: a declared matrix of training runs (objects × variants × seeds) through Hydra's multirun.
 
-``pppkit-study study=<name>`` (``conf/study.yaml`` + ``conf/study/<name>.yaml``) trains every run
-with the same data, recipe and optimisation steps, skips finished runs and resumes interrupted
-ones, and aggregates the test reports into ``study.md`` / ``study.json`` with a bar chart and the
+``pppkit-study study=core`` (``conf/study.yaml`` + ``conf/study/core.yaml``; presets tiny, core,
+extended) trains every run with the same data, recipe and optimisation steps, skips finished runs
+and resumes interrupted ones, and aggregates the test reports into ``study.md`` / ``study.json`` with a bar chart and the
 learning curves (docs/study.md). The modules, one job each:
 
 - :mod:`~pppkit.study.matrix` — the matrix's runs and each run's train overrides;

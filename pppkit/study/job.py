@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-import logging
+import os
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -16,8 +16,6 @@ from pppkit.study.state import RUN_RECORD, RunState, last_checkpoint, read_run_r
 from pppkit.study.timing import TrainTimer, timing_summary
 
 __all__ = ["STUDY_KEYS", "check_launchable", "command_line_train_overrides", "find_run", "run_study_job", "run_train_config"]
-
-_LOG = logging.getLogger(__name__)
 
 #: Keys of the study config that are not train-config keys (left out of each run's train overrides).
 STUDY_KEYS = ("study", "run", "aggregate_only", "experiment")
@@ -86,8 +84,6 @@ def run_study_job(cfg: DictConfig) -> float | None:
     on the validation-chosen checkpoint; ``timing.json`` gets the training time and
     ``run.json`` (written last) the run's facts.
     """
-    import os
-
     from hydra.core.hydra_config import HydraConfig
     from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
@@ -121,6 +117,7 @@ def run_study_job(cfg: DictConfig) -> float | None:
         "variant": run.variant,
         "seed": run.seed,
         "experiment": experiment,
+        "launcher": hydra_cfg.runtime.choices.get("hydra/launcher"),
         "train_overrides": [o for o in overrides if not o.startswith("resume=")],
         "global_step": outcome.global_step,
         "batch_size": int(train_cfg.data.batch_size),

@@ -61,6 +61,7 @@ def plot_study_bars(summary: Mapping[str, Any], out_png: str | Path) -> Path:
         ax.set_title(f"{title}: ADD(-S)@0.1d (%)")
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8, title="variant")
+    fig.suptitle("mean over seeds; error bars: standard deviation over seeds; dots: the seeds", fontsize=8)
     fig.tight_layout()
     out = Path(out_png)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -27,3 +27,5 @@ test_min_visib_fract: 0.1      # BOP visib_gt_min: less visible val/test instanc
 augment: null                  # photometric augmentation of training samples, e.g. {gain: [0.7, 1.4],
                                # white_balance: 0.1, shot_noise: 1.0e-4, read_noise: 2.5e-4, bits: 8, prob: 1.0}
                                # (pppkit.data.PhotometricAugment; docs/simulator.md)
+etas: null                     # refractive index for the priors instead of each object's own: a float for every object
+                               # (the eta ablation: data.etas=1.5) or {name: eta}; training, validation and test alike

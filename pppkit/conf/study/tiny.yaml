@@ -23,5 +23,5 @@ recipes:
     - trainer.val_check_interval=2
     - trainer.log_every_n_steps=1
     - trainer.enable_progress_bar=false
-    - eval.overlays=1
-    - eval.sheet=1
+    - eval.overlays=0
+    - eval.sheet=0
