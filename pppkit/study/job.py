@@ -119,7 +119,8 @@ def run_study_job(cfg: DictConfig) -> float | None:
         "experiment": experiment,
         "launcher": hydra_cfg.runtime.choices.get("hydra/launcher"),
         "train_overrides": [o for o in overrides if not o.startswith("resume=")],
-        "global_step": outcome.global_step,
+        # the step training ended at, as the training process saw it (under ddp_spawn this process did not train)
+        "global_step": int(segments[-1]["end_step"]) if segments else outcome.global_step,
         "batch_size": int(train_cfg.data.batch_size),
         "timing": timing_summary(segments),
         "job_s_last_segment": time.perf_counter() - t0,
