@@ -48,7 +48,11 @@ def main() -> None:
     for pattern, code in (("rgb", pa.COLOR_PolarRGB), ("mono", pa.COLOR_PolarMono)):
         ours = _median_ms(lambda: demosaic(raw_t, pattern, bits=12), args.runs)
         theirs = _median_ms(lambda: pa.demosaicing(raw, code), args.runs)
-        out[pattern] = {"pppkit_ms": round(ours, 2), "polanalyser_ms": round(theirs, 2), "ratio": round(ours / theirs, 2)}
+        out[pattern] = {
+            "pppkit_ms": round(ours, 2),
+            "polanalyser_ms": round(theirs, 2),
+            "ratio": round(ours / theirs, 2),
+        }
     print(json.dumps(out))
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import torch
 
 from pppkit.lit.module import plain
-from pppkit.models import INPUT_NAMES, PPPNet, PoseGraph, example_inputs, export_onnx, max_abs_differences, onnx_session
+from pppkit.models import INPUT_NAMES, PoseGraph, PPPNet, example_inputs, export_onnx, max_abs_differences, onnx_session
 
 
 def median_ms(fn: Callable[[], object], iters: int) -> float:

@@ -48,16 +48,26 @@ CONFIGS = {
 def make_batch(B: int, S: int, s: int, seed: int = 0) -> dict[str, torch.Tensor]:
     """A synthetic batch with the keys and shapes of docs/architecture.md (content does not affect timing)."""
     g = torch.Generator().manual_seed(seed)
-    K_roi = torch.tensor([[1.4 * S, 0.0, (S - 1) / 2], [0.0, 1.4 * S, (S - 1) / 2], [0.0, 0.0, 1.0]]).expand(B, 3, 3).clone()
+    K_roi = (
+        torch.tensor([[1.4 * S, 0.0, (S - 1) / 2], [0.0, 1.4 * S, (S - 1) / 2], [0.0, 0.0, 1.0]])
+        .expand(B, 3, 3)
+        .clone()
+    )
     roi_center, roi_size = torch.full((B, 2), (S - 1) / 2), torch.full((B,), float(S))
     R = torch.linalg.qr(torch.randn(B, 3, 3, generator=g))[0]
     mask = (torch.rand(B, 1, s, s, generator=g) > 0.5).float()
     normals = torch.nn.functional.normalize(torch.randn(B, 3, s, s, generator=g), dim=1)
     return {
-        "quad": torch.rand(B, 4, 3, S, S, generator=g), "eta": torch.full((B,), 1.5), "K_roi": K_roi,
-        "coords2d": coordinate_map(roi_center, roi_size, s, (S, S)), "extents": torch.full((B, 3), 0.1),
-        "mask": mask, "nocs": torch.rand(B, 3, s, s, generator=g) * mask, "normals": normals * mask,
-        "R_allo": R * torch.linalg.det(R).sign()[:, None, None], "site": torch.tensor([0.0, 0.0, 1.0]).expand(B, 3),
+        "quad": torch.rand(B, 4, 3, S, S, generator=g),
+        "eta": torch.full((B,), 1.5),
+        "K_roi": K_roi,
+        "coords2d": coordinate_map(roi_center, roi_size, s, (S, S)),
+        "extents": torch.full((B, 3), 0.1),
+        "mask": mask,
+        "nocs": torch.rand(B, 3, s, s, generator=g) * mask,
+        "normals": normals * mask,
+        "R_allo": R * torch.linalg.det(R).sign()[:, None, None],
+        "site": torch.tensor([0.0, 0.0, 1.0]).expand(B, 3),
         "points": (torch.rand(B, 500, 3, generator=g) - 0.5) * 0.1,
     }
 
@@ -96,7 +106,12 @@ def bench_training(cfg: dict, B: int, iters: int) -> dict:
         opt.step()
 
     t = median_time(step, iters, f"train B={B}")
-    return {"samples_per_s": round(B / t, 3), "step_s": round(t, 3), "iters": iters, "peak_rss_gb_so_far": round(rss_gb(), 2)}
+    return {
+        "samples_per_s": round(B / t, 3),
+        "step_s": round(t, 3),
+        "iters": iters,
+        "peak_rss_gb_so_far": round(rss_gb(), 2),
+    }
 
 
 def bench_inference(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
@@ -142,7 +157,10 @@ def bench_stages(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
                     times[key].append(dt)
     med = {k: statistics.median(v) for k, v in times.items()}
     total = sum(med.values())
-    return {"share": {k: round(v / total, 4) for k, v in med.items()}, "ms_per_roi": {k: round(1e3 * v / B, 2) for k, v in med.items()}}
+    return {
+        "share": {k: round(v / total, 4) for k, v in med.items()},
+        "ms_per_roi": {k: round(1e3 * v / B, 2) for k, v in med.items()},
+    }
 
 
 def main() -> None:
@@ -170,7 +188,9 @@ def main() -> None:
         entry: dict = {"config": cfg, "params": params, "train": {}, "inference": {}}
         for B in args.batches:
             if name == "paper" and B >= 32 and not args.paper_b32_train:
-                entry["train"][f"b{B}"] = {"skipped": "memory: ~10 GB peak RSS on a shared machine (--paper-b32-train runs it)"}
+                entry["train"][f"b{B}"] = {
+                    "skipped": "memory: ~10 GB peak RSS on a shared machine (--paper-b32-train runs it)"
+                }
                 continue
             entry["train"][f"b{B}"] = bench_training(cfg, B, args.iters_b32 if B >= 32 else args.iters)
         torch.manual_seed(0)
@@ -181,9 +201,11 @@ def main() -> None:
         result[name] = entry
     if "paper" in result and "reduced" in result:
         p, r = result["paper"], result["reduced"]
-        result["ratio_reduced_over_paper_infer_b8"] = round(
-            r["inference"]["b8"]["fp32_roi_per_s"] / p["inference"]["b8"]["fp32_roi_per_s"], 3
-        ) if "b8" in p["inference"] and "b8" in r["inference"] else None
+        result["ratio_reduced_over_paper_infer_b8"] = (
+            round(r["inference"]["b8"]["fp32_roi_per_s"] / p["inference"]["b8"]["fp32_roi_per_s"], 3)
+            if "b8" in p["inference"] and "b8" in r["inference"]
+            else None
+        )
     result["peak_rss_gb"] = round(rss_gb(), 2)
     print(json.dumps(result))
 

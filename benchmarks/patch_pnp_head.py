@@ -76,8 +76,15 @@ def warmup_cosine(steps: int, warmup: int = 50) -> Any:
     return factor
 
 
-def train_head(train: Mapping[str, torch.Tensor], held: Mapping[str, torch.Tensor], head_kwargs: Mapping[str, Any],
-               loss_kwargs: Mapping[str, Any], lr: float, steps: int, seed: int) -> dict[str, Any]:
+def train_head(
+    train: Mapping[str, torch.Tensor],
+    held: Mapping[str, torch.Tensor],
+    head_kwargs: Mapping[str, Any],
+    loss_kwargs: Mapping[str, Any],
+    lr: float,
+    steps: int,
+    seed: int,
+) -> dict[str, Any]:
     """Train one head; its held-out rotation error curve (every 200 steps) and final SITE error."""
     torch.manual_seed(seed)
     head = PatchPnP(in_channels=8, in_size=SMALL["out_size"], **{**SMALL["patch_pnp"], **head_kwargs})
@@ -104,8 +111,11 @@ def train_head(train: Mapping[str, torch.Tensor], held: Mapping[str, torch.Tenso
             head.train()
             curve.append(round(float(rotation_error(pred.R_allo, held["R_allo"], sym_R=held["sym_R"]).median()), 2))
     site = (pred.site - held["site"]).abs().mean(0)
-    return {"rot_median_deg": curve, "site_abs_err": [round(float(v), 4) for v in site],
-            "train_s": round(time.perf_counter() - start, 1)}
+    return {
+        "rot_median_deg": curve,
+        "site_abs_err": [round(float(v), 4) for v in site],
+        "train_s": round(time.perf_counter() - start, 1),
+    }
 
 
 def main() -> None:
@@ -119,12 +129,24 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    dm = PolarDataModule(args.root, args.objects, in_size=SMALL["in_size"], out_size=SMALL["out_size"], batch_size=16,
-                         num_workers=0, pin_memory=False, zoom_scale=(0.9, 1.1), zoom_shift=0.1, val_fraction=0.05)
+    dm = PolarDataModule(
+        args.root,
+        args.objects,
+        in_size=SMALL["in_size"],
+        out_size=SMALL["out_size"],
+        batch_size=16,
+        num_workers=0,
+        pin_memory=False,
+        zoom_scale=(0.9, 1.1),
+        zoom_shift=0.1,
+        val_fraction=0.05,
+    )
     dm.setup("fit")
     rois = collect(dm.train_dataloader())
     if rois["nocs"].shape[0] <= args.train_rois:
-        raise SystemExit(f"{args.root}: {rois['nocs'].shape[0]} training ROIs, need more than --train-rois {args.train_rois}")
+        raise SystemExit(
+            f"{args.root}: {rois['nocs'].shape[0]} training ROIs, need more than --train-rois {args.train_rois}"
+        )
     val = collect(dm.val_dataloader())
     train = {k: v[: args.train_rois] for k, v in rois.items()}
     held = {k: torch.cat([v[args.train_rois :], val[k]]) for k, v in rois.items()}
@@ -132,15 +154,32 @@ def main() -> None:
     for name in args.variants:
         head_kwargs, loss_kwargs, lr = VARIANTS[name]
         runs = [train_head(train, held, head_kwargs, loss_kwargs, lr, args.steps, seed) for seed in args.seeds]
-        results[name] = {"head": head_kwargs, "loss": loss_kwargs, "lr": lr,
-                         "final_rot_median_deg": [r["rot_median_deg"][-1] for r in runs], "runs": runs}
+        results[name] = {
+            "head": head_kwargs,
+            "loss": loss_kwargs,
+            "lr": lr,
+            "final_rot_median_deg": [r["rot_median_deg"][-1] for r in runs],
+            "runs": runs,
+        }
     ref = results.get("reference")
     for res in results.values():
         if ref is not None:
             res["ratio"] = round(sum(res["final_rot_median_deg"]) / sum(ref["final_rot_median_deg"]), 3)
-    print(json.dumps({"benchmark": "patch_pnp_head", "root": args.root, "steps": args.steps, "batch": 16,
-                      "train_rois": args.train_rois, "held_out_rois": int(held["nocs"].shape[0]),
-                      "seeds": args.seeds, "threads": args.threads, "variants": results}))
+    print(
+        json.dumps(
+            {
+                "benchmark": "patch_pnp_head",
+                "root": args.root,
+                "steps": args.steps,
+                "batch": 16,
+                "train_rois": args.train_rois,
+                "held_out_rois": int(held["nocs"].shape[0]),
+                "seeds": args.seeds,
+                "threads": args.threads,
+                "variants": results,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -29,8 +29,8 @@ import time
 import numpy as np
 import torch
 
-from pppkit.sim import DEFAULT_CAMERA, OBJECT_NAMES, SceneConfig, get_object, render_frame
 from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
+from pppkit.sim import DEFAULT_CAMERA, OBJECT_NAMES, SceneConfig, get_object, render_frame
 
 KIND = {"diffuse": "diffuse", "transparent": "diffuse", "metal": "specular"}
 
@@ -100,7 +100,9 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         poses_true = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
         kind = KIND[obj.material.kind]
         fit = estimate_refractive_index(
-            **{k: torch.cat([x[k] for x in inputs]) for k in inputs[0]}, kind=kind, groups=torch.zeros(len(rendered), dtype=torch.long)
+            **{k: torch.cat([x[k] for x in inputs]) for k in inputs[0]},
+            kind=kind,
+            groups=torch.zeros(len(rendered), dtype=torch.long),
         )
         entry = {
             "frames": len(rendered),
@@ -114,7 +116,10 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         if bool(fit.determined[0]):
             predictor.objects[obj.obj_id]["eta"] = float(fit.eta[0])  # the second pass
             poses_est = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
-            entry["add_recall_0.1d"] = {"true_eta": _recall(poses_true, rendered, obj), "estimated_eta": _recall(poses_est, rendered, obj)}
+            entry["add_recall_0.1d"] = {
+                "true_eta": _recall(poses_true, rendered, obj),
+                "estimated_eta": _recall(poses_est, rendered, obj),
+            }
         out[obj.name] = entry
     return out
 
@@ -126,7 +131,8 @@ def _recall(poses, frames, obj) -> float:
     metric = add_s if obj.symmetric else add
     pts = torch.from_numpy(obj.points).float()[None]
     hits = [
-        float(metric(p.R, p.t, torch.from_numpy(f.R).float()[None], torch.from_numpy(f.t).float()[None], pts)[0]) < 0.1 * obj.diameter
+        float(metric(p.R, p.t, torch.from_numpy(f.R).float()[None], torch.from_numpy(f.t).float()[None], pts)[0])
+        < 0.1 * obj.diameter
         for p, f in zip(poses, frames)
     ]
     return round(sum(hits) / len(hits), 4)
@@ -137,7 +143,9 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=4, help="frames per object")
     parser.add_argument("--scale", type=float, default=0.5, help="camera scale (1 = the paper's 612x512 camera)")
     parser.add_argument("--objects", nargs="*", default=list(OBJECT_NAMES))
-    parser.add_argument("--checkpoint", default=None, help="pppkit-train checkpoint: also fit from its predicted normals")
+    parser.add_argument(
+        "--checkpoint", default=None, help="pppkit-train checkpoint: also fit from its predicted normals"
+    )
     parser.add_argument("--checkpoint-frames", type=int, default=16)
     parser.add_argument("--camera-scale", type=float, default=0.5, help="camera scale of the checkpoint's data")
     parser.add_argument("--rotation", default="upright", help="pose sampling of the checkpoint's data")
@@ -159,13 +167,19 @@ def main() -> None:
             entry["render_ior"] = [obj.material.render_ior.real, obj.material.render_ior.imag]
         if obj.material.kind == "diffuse":  # the same frames with the specular lobe off
             matte = dataclasses.replace(obj, material=dataclasses.replace(obj.material, specular=0.0))
-            fit = _fit_frames([render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)], kind)
-            entry["specular_off"] = {k: fit[k] for k in ("eta_pooled", "std_pooled", "eta_median_per_frame", "eta_pooled_dolp_only")}
+            fit = _fit_frames(
+                [render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)], kind
+            )
+            entry["specular_off"] = {
+                k: fit[k] for k in ("eta_pooled", "std_pooled", "eta_median_per_frame", "eta_pooled_dolp_only")
+            }
             entry["specular_off"]["delta_eta"] = _delta(fit, obj.eta)
         result["objects"][name] = entry
     if args.checkpoint:
         result["checkpoint"] = args.checkpoint
-        result["from_predicted_normals"] = _checkpoint_part(args.checkpoint, args.checkpoint_frames, args.camera_scale, args.rotation)
+        result["from_predicted_normals"] = _checkpoint_part(
+            args.checkpoint, args.checkpoint_frames, args.camera_scale, args.rotation
+        )
     print(json.dumps(result))
 
 

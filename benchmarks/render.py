@@ -29,9 +29,7 @@ def _render(task: tuple[str, int]) -> int:
     from pppkit.sim import render_frame
 
     frame = render_frame(task[0], seed=(0, 0, task[1]))
-    return int(
-        frame.px_count_visib
-    )  # a small result: the frame itself stays in the worker
+    return int(frame.px_count_visib)  # a small result: the frame itself stays in the worker
 
 
 def _init() -> None:
@@ -88,9 +86,7 @@ def main() -> None:
     def write_seconds(per_object: int) -> float:
         with tempfile.TemporaryDirectory() as root:
             t0 = time.perf_counter()
-            write_dataset(
-                root, OBJECT_NAMES, num_frames=per_object, workers=args.workers, progress=False
-            )
+            write_dataset(root, OBJECT_NAMES, num_frames=per_object, workers=args.workers, progress=False)
             return time.perf_counter() - t0
 
     n_obj, big = len(OBJECT_NAMES), max(2, args.write_frames)

@@ -82,7 +82,12 @@ def default_path() -> dict[str, Any]:
 
 
 def fp32_path() -> dict[str, Any]:
-    return {"precision": "32-true", "channels_last": False, "optim": {"_target_": "torch.optim.Adam", "lr": 1e-4}, "cache_bytes": 0}
+    return {
+        "precision": "32-true",
+        "channels_last": False,
+        "optim": {"_target_": "torch.optim.Adam", "lr": 1e-4},
+        "cache_bytes": 0,
+    }
 
 
 PARITY_OPTIM = {"_target_": "torch.optim.AdamW", "lr": 2e-3, "weight_decay": 1e-2}
@@ -128,8 +133,16 @@ def forever(dm: PolarDataModule) -> Iterator[Batch]:
 
 
 def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int) -> PolarDataModule:
-    dm = PolarDataModule(root, ["can"], in_size=size["in_size"], out_size=size["out_size"], batch_size=batch,
-                         num_workers=0, pin_memory=False, cache_bytes=cache_bytes)
+    dm = PolarDataModule(
+        root,
+        ["can"],
+        in_size=size["in_size"],
+        out_size=size["out_size"],
+        batch_size=batch,
+        num_workers=0,
+        pin_memory=False,
+        cache_bytes=cache_bytes,
+    )
     dm.setup("fit")
     return dm
 
@@ -145,7 +158,9 @@ def interleaved(runs: dict[str, Callable[[], int]], steps: int) -> dict[str, flo
     return {name: round(1.0 / statistics.median(t), 3) for name, t in times.items()}
 
 
-def throughput(root: str, name: str, size: Mapping[str, Any], batch: int, steps: int, warm_epochs: int) -> dict[str, Any]:
+def throughput(
+    root: str, name: str, size: Mapping[str, Any], batch: int, steps: int, warm_epochs: int
+) -> dict[str, Any]:
     paths = {"fp32_eager": fp32_path(), "default": default_path()}
     trainers = {p: Trainer(size, spec) for p, spec in paths.items()}
     loaders = {p: forever(data_module(root, size, batch, spec["cache_bytes"])) for p, spec in paths.items()}
@@ -159,6 +174,7 @@ def throughput(root: str, name: str, size: Mapping[str, Any], batch: int, steps:
             b = next(loaders[p])
             trainers[p].step(b)
             return b["quad"].shape[0]
+
         return run
 
     cached = next(loaders["fp32_eager"])
@@ -174,8 +190,12 @@ def throughput(root: str, name: str, size: Mapping[str, Any], batch: int, steps:
         "without_loading": {**without, "speedup": round(without["default"] / without["fp32_eager"], 3)},
     }
     if name == "demo":
-        bf16 = {f"bf16_{layout}": Trainer(size, {**fp32_path(), "precision": "bf16-mixed", "channels_last": layout == "channels_last"})
-                for layout in ("nchw", "channels_last")}
+        bf16 = {
+            f"bf16_{layout}": Trainer(
+                size, {**fp32_path(), "precision": "bf16-mixed", "channels_last": layout == "channels_last"}
+            )
+            for layout in ("nchw", "channels_last")
+        }
         for trainer in bf16.values():
             trainer.step(cached)
         out["without_loading"].update(interleaved({p: compute(t) for p, t in bf16.items()}, max(1, steps // 2)))
@@ -203,8 +223,11 @@ def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
     out: dict[str, Any] = {"steps": steps, "optimizer": PARITY_OPTIM}
     for p, trainer in trainers.items():
         errors = trainer.rotation_errors(held_out)[:eval_rois]
-        out[p] = {"final_loss": round(statistics.fmean(trainer.losses[-20:]), 5), "re_median_deg": round(float(errors.median()), 2),
-                  "eval_rois": int(errors.numel())}
+        out[p] = {
+            "final_loss": round(statistics.fmean(trainer.losses[-20:]), 5),
+            "re_median_deg": round(float(errors.median()), 2),
+            "eval_rois": int(errors.numel()),
+        }
     out["loss_ratio"] = round(out["default"]["final_loss"] / out["fp32_eager"]["final_loss"], 4)
     return out
 
@@ -212,7 +235,9 @@ def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=4, help="timed steps per path and measurement (median)")
-    parser.add_argument("--warm-epochs", type=int, default=1, help="untimed epochs before timing (fills the frame cache)")
+    parser.add_argument(
+        "--warm-epochs", type=int, default=1, help="untimed epochs before timing (fills the frame cache)"
+    )
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--frames", type=int, default=160, help="frames rendered (half are test frames)")
     parser.add_argument("--sizes", nargs="+", default=list(SIZES), choices=list(SIZES))
@@ -223,14 +248,20 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     result: dict[str, Any] = {
-        "benchmark": "train", "torch": torch.__version__, "threads": args.threads, "batch": args.batch,
-        "native_bf16": cpu_has_native_bf16(), "default_path": {k: v for k, v in default_path().items() if k != "optim"},
+        "benchmark": "train",
+        "torch": torch.__version__,
+        "threads": args.threads,
+        "batch": args.batch,
+        "native_bf16": cpu_has_native_bf16(),
+        "default_path": {k: v for k, v in default_path().items() if k != "optim"},
         "default_optim": default_path()["optim"]["_target_"],
     }
     load = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as root:
         t0 = time.perf_counter()
-        write_dataset(root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), split=0.5, seed=0, progress=False)
+        write_dataset(
+            root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), split=0.5, seed=0, progress=False
+        )
         result["render_s"] = round(time.perf_counter() - t0, 1)
         for name in args.sizes:
             result[name] = throughput(root, name, SIZES[name], args.batch, args.steps, args.warm_epochs)

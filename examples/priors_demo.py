@@ -69,7 +69,10 @@ def main() -> None:
             angular_error_deg(out.normals_specular1, normals, rays),
             angular_error_deg(out.normals_specular2, normals, rays),
         )
-        for half, sel, err, name in (("diffuse", left[0, 0], err_d, "n_d"), ("specular", ~left[0, 0], err_s, "best n_s1/2")):
+        for half, sel, err, name in (
+            ("diffuse", left[0, 0], err_d, "n_d"),
+            ("specular", ~left[0, 0], err_s, "best n_s1/2"),
+        ):
             e = err[valid & sel]
             print(f"{label:<22}{half:<10}{name:<14}{e.median():>10.4f}{e.quantile(0.95):>10.4f}{e.max():>10.4f}")
         if noise == 0.0:

@@ -130,7 +130,12 @@ for _where, _command, _overrides in COMMANDS:
 def test_commands_are_found_everywhere():
     places = {where.split(":")[0] for where, _, _ in COMMANDS}
     assert {"README.md", "docs/experiments.md", "pppkit/conf/render.yaml", "pppkit/lit/cli.py"} <= places
-    assert {cmd for _, cmd, _ in COMMANDS} >= {"pppkit-train", "pppkit-eval", "pppkit-render", "python -m pppkit.lit.demo"}
+    assert {cmd for _, cmd, _ in COMMANDS} >= {
+        "pppkit-train",
+        "pppkit-eval",
+        "pppkit-render",
+        "python -m pppkit.lit.demo",
+    }
     assert len(COMMANDS) > 40
 
 
@@ -148,14 +153,18 @@ def user_conf(tmp_path_factory):
     return root
 
 
-@pytest.mark.parametrize(("config", "overrides"), list(JOBS), ids=[f"{c}:{v[0].split(' ')[0]}" for (c, _), v in JOBS.items()])
+@pytest.mark.parametrize(
+    ("config", "overrides"), list(JOBS), ids=[f"{c}:{v[0].split(' ')[0]}" for (c, _), v in JOBS.items()]
+)
 def test_command_line_composes(config, overrides, user_conf):
     job = [o.replace(USER_CONF, user_conf.as_uri()) for o in overrides]
     with initialize_config_module("pppkit.conf", version_base="1.3"):
         try:
             compose(config, job)
         except Exception as err:  # noqa: BLE001 - the message names every place to fix
-            pytest.fail(f"does not compose against {config}.yaml: {err}\nshown at:\n  " + "\n  ".join(JOBS[(config, overrides)]))
+            pytest.fail(
+                f"does not compose against {config}.yaml: {err}\nshown at:\n  " + "\n  ".join(JOBS[(config, overrides)])
+            )
 
 
 # ---- links -----------------------------------------------------------------------------------
@@ -198,7 +207,13 @@ def _broken_links(path: Path) -> list[str]:
     written = _written_names()
     prose = LINK.sub("", text)
     for name, anchor in MD_MENTION.findall(prose):
-        if "/" not in name and name in written or "/" in name and not name.startswith(("docs/", "../")) and Path(name).name in written:
+        if (
+            "/" not in name
+            and name in written
+            or "/" in name
+            and not name.startswith(("docs/", "../"))
+            and Path(name).name in written
+        ):
             continue  # an output file pppkit writes (report.md, train/eval/report.md)
         candidates = [(path.parent / name).resolve(), (ROOT / name).resolve()]
         dest = next((c for c in candidates if c.is_file()), None)

@@ -23,9 +23,7 @@ __all__ = ["AUGMENT_KEYS", "PhotometricAugment", "add_sensor_noise"]
 AUGMENT_KEYS = ("prob", "gain", "white_balance", "shot_noise", "read_noise", "bits")
 
 
-def _draw(
-    shape: tuple[int, ...], like: Tensor, generator: torch.Generator | None, normal: bool = False
-) -> Tensor:
+def _draw(shape: tuple[int, ...], like: Tensor, generator: torch.Generator | None, normal: bool = False) -> Tensor:
     """Uniform [0, 1) (or standard normal) draws on the generator's device, as ``like``'s device and dtype."""
     device = generator.device if generator is not None else like.device
     fn = torch.randn if normal else torch.rand
@@ -138,9 +136,7 @@ class PhotometricAugment(nn.Module):
         self.prob = prob
 
     @classmethod
-    def from_any(
-        cls, config: PhotometricAugment | Mapping[str, Any] | None
-    ) -> PhotometricAugment | None:
+    def from_any(cls, config: PhotometricAugment | Mapping[str, Any] | None) -> PhotometricAugment | None:
         """From a config mapping (keys :data:`AUGMENT_KEYS`), an instance, or ``None`` (no augmentation).
 
         Example:

@@ -154,7 +154,9 @@ def write_bop_dataset(
             cams = load_scene_camera(folder / "scene_camera.json")
             missing = [i for i in ids if i not in gt or i not in cams or i not in info]
             if missing:
-                raise ValueError(f"{folder}: images {missing} of {split!r} lack scene_gt.json, scene_camera.json or scene_gt_info.json entries")
+                raise ValueError(
+                    f"{folder}: images {missing} of {split!r} lack scene_gt.json, scene_camera.json or scene_gt_info.json entries"
+                )
             if not ids:
                 continue
             scene_id = _scene_id(gt, ids, folder)
@@ -164,13 +166,21 @@ def write_bop_dataset(
             scene = out / split / f"{scene_id:06d}"
             for im_id in ids:
                 if len(gt[im_id]) != 1:
-                    raise ValueError(f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)")
+                    raise ValueError(
+                        f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)"
+                    )
                 pol = _copy_frame(folder, im_id, scene)
                 if camera is None:
                     K = cams[im_id]["K"]
-                    camera = {"cx": float(K[0, 2]), "cy": float(K[1, 2]), "fx": float(K[0, 0]), "fy": float(K[1, 1]),
-                              "height": int(pol[0].shape[0]), "width": int(pol[0].shape[1]),
-                              "depth_scale": float(cams[im_id]["depth_scale"])}
+                    camera = {
+                        "cx": float(K[0, 2]),
+                        "cy": float(K[1, 2]),
+                        "fx": float(K[0, 0]),
+                        "fy": float(K[1, 1]),
+                        "height": int(pol[0].shape[0]),
+                        "width": int(pol[0].shape[1]),
+                        "depth_scale": float(cams[im_id]["depth_scale"]),
+                    }
                 if split == "test":
                     targets.append({"im_id": im_id, "inst_count": 1, "obj_id": scene_id, "scene_id": scene_id})
                 images += 1
@@ -207,7 +217,9 @@ def load_bop_scene(scene_dir: str | Path, *, masks: bool = True) -> dict[int, di
     out = {}
     for im_id, objs in gt.items():
         if len(info.get(im_id, [])) != len(objs):
-            raise ValueError(f"{scene / 'scene_gt_info.json'}: image {im_id} has {len(info.get(im_id, []))} entries, scene_gt.json {len(objs)}")
+            raise ValueError(
+                f"{scene / 'scene_gt_info.json'}: image {im_id} has {len(info.get(im_id, []))} entries, scene_gt.json {len(objs)}"
+            )
         if im_id not in cams:
             raise ValueError(f"{scene / 'scene_camera.json'}: no camera for image {im_id}")
         entries = []

@@ -109,7 +109,9 @@ class PolarDataModule(LightningDataModule):
     ) -> None:
         super().__init__()
         if etas is not None and root is None:
-            raise ValueError("etas: the refractive-index override applies to on-disk datasets (root=None simulates on the fly)")
+            raise ValueError(
+                "etas: the refractive-index override applies to on-disk datasets (root=None simulates on the fly)"
+            )
         values = [etas] if isinstance(etas, (int, float)) else list((etas or {}).values())
         if any(not float(v) > 1.0 for v in values):
             raise ValueError(f"etas: refractive indices must be > 1, got {etas!r}")
@@ -126,16 +128,10 @@ class PolarDataModule(LightningDataModule):
         if not 0.0 <= val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
         self.root = root
-        self.objects = (
-            list(objects)
-            if isinstance(objects, Sequence) and not isinstance(objects, str)
-            else objects
-        )
+        self.objects = list(objects) if isinstance(objects, Sequence) and not isinstance(objects, str) else objects
         self.in_size, self.out_size = int(in_size), int(out_size)
         self.batch_size = int(batch_size)
-        self.val_batch_size = (
-            int(val_batch_size) if val_batch_size is not None else self.batch_size
-        )
+        self.val_batch_size = int(val_batch_size) if val_batch_size is not None else self.batch_size
         self.num_workers, self.pin_memory, self.seed = (
             int(num_workers),
             bool(pin_memory),
@@ -213,9 +209,7 @@ class PolarDataModule(LightningDataModule):
     def _loader(self, name: str) -> DataLoader:
         if name not in self.datasets:
             self.setup({"train": "fit", "val": "validate", "test": "test"}[name])
-        generator = torch.Generator().manual_seed(
-            self.seed + {"train": 0, "val": 1, "test": 2}[name]
-        )
+        generator = torch.Generator().manual_seed(self.seed + {"train": 0, "val": 1, "test": 2}[name])
         train = name == "train"
         return DataLoader(
             self.datasets[name],

@@ -242,7 +242,9 @@ class PolarPoseDataset(_RoiDataset):
         if bbox not in ("gt", "pred"):
             raise ValueError(f"bbox must be 'gt' or 'pred', got {bbox!r}")
         if detections is not None and bbox != "pred":
-            raise ValueError(f"detections={str(detections)!r} are test boxes: pass bbox='pred' with them (got bbox={bbox!r})")
+            raise ValueError(
+                f"detections={str(detections)!r} are test boxes: pass bbox='pred' with them (got bbox={bbox!r})"
+            )
         bop_dets = load_bop_detections(detections) if detections is not None else None
         self.split, self.bbox = split, bbox
         split_ids = self._split_ids(split)
@@ -325,7 +327,13 @@ class PolarPoseDataset(_RoiDataset):
                     )
                 if obj_id not in self.metas:
                     self.metas[obj_id] = load_object_meta(
-                        obj_id, name, opts.infos[obj_id], opts.models_root, opts.num_points, opts.etas, opts.sym_max_step
+                        obj_id,
+                        name,
+                        opts.infos[obj_id],
+                        opts.models_root,
+                        opts.num_points,
+                        opts.etas,
+                        opts.sym_max_step,
                     )
                 box = self._instance_box(folder, info[im_id][k], obj_id, im_id, preds, opts)
                 visib = float(info[im_id][k].get("visib_fract", 1.0))
@@ -443,6 +451,7 @@ class PolarPoseDataset(_RoiDataset):
             image_size=(int(window["image_size"][0]), int(window["image_size"][1])),
         )
 
+
 class SimulatedPolarDataset(_RoiDataset):
     """ROI samples rendered on the fly (nothing on disk): frame ``i`` uses seed ``(seed, obj_id, i)``.
 
@@ -486,18 +495,14 @@ class SimulatedPolarDataset(_RoiDataset):
         num_points: int = 1000,
         sym_max_step: float = 0.01,
     ) -> None:
-        super().__init__(
-            in_size, out_size, padding, train, zoom_scale, zoom_shift, bbox_jitter, seed, augment=augment
-        )
+        super().__init__(in_size, out_size, padding, train, zoom_scale, zoom_shift, bbox_jitter, seed, augment=augment)
         if length < 0:
             raise ValueError(f"length must be >= 0, got {length}")
         self.objects = resolve_objects(objects, num_points=num_points)
         self.length = int(length)
         self.camera = Camera.from_any(camera)
         self.config = SceneConfig.from_any(config)
-        self.metas = {
-            o.obj_id: ObjectMeta.from_object(o, sym_max_step) for o in self.objects
-        }
+        self.metas = {o.obj_id: ObjectMeta.from_object(o, sym_max_step) for o in self.objects}
         pad_object_metas(list(self.metas.values()))
 
     def __len__(self) -> int:
@@ -514,9 +519,7 @@ class SimulatedPolarDataset(_RoiDataset):
         bbox = (
             frame.bbox_visib
             if frame.px_count_visib > 0
-            else np.array(
-                [self.camera.width / 2 - 8, self.camera.height / 2 - 8, 16, 16]
-            )
+            else np.array([self.camera.width / 2 - 8, self.camera.height / 2 - 8, 16, 16])
         )
         return self._sample(
             _as_tensor(frame.quad),

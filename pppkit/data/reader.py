@@ -38,20 +38,16 @@ def load_pred_boxes(folder: Path) -> dict[int, np.ndarray]:
     out = {}
     for key, value in data.items():
         if isinstance(value, list) and value and isinstance(value[0], (dict, list)):
-            cands = [
-                v if isinstance(v, dict) else {"bbox": v, "score": 1.0}
-                for v in value
-            ]
+            cands = [v if isinstance(v, dict) else {"bbox": v, "score": 1.0} for v in value]
             value = max(cands, key=lambda v: float(v.get("score", 1.0)))
         box = value["bbox"] if isinstance(value, dict) else value
         try:
             arr = np.asarray(box, dtype=np.float64).reshape(4)
         except (ValueError, TypeError) as err:
-            raise ValueError(
-                f"{path}: image {key}: box must be 4 numbers [x, y, w, h], got {box!r}"
-            ) from err
+            raise ValueError(f"{path}: image {key}: box must be 4 numbers [x, y, w, h], got {box!r}") from err
         out[int(key)] = arr
     return out
+
 
 def load_object_meta(
     obj_id: int,
@@ -75,9 +71,7 @@ def load_object_meta(
         None,
     )
     if mesh_path is None:
-        raise FileNotFoundError(
-            f"{models_root}/obj_{obj_id:06d}.ply: model mesh not found"
-        )
+        raise FileNotFoundError(f"{models_root}/obj_{obj_id:06d}.ply: model mesh not found")
     name = str(info.get("name", name))
     if etas is not None and name in etas:
         eta = float(etas[name])
@@ -86,9 +80,7 @@ def load_object_meta(
     elif name in OBJECT_MATERIALS:
         eta = OBJECT_MATERIALS[name].eta
     else:
-        raise ValueError(
-            f"{models_root / 'models_info.json'}: object {obj_id} ({name!r}) has no 'eta'; pass etas="
-        )
+        raise ValueError(f"{models_root / 'models_info.json'}: object {obj_id} ({name!r}) has no 'eta'; pass etas=")
     obj = object_from_mesh(
         mesh_path,
         name,
@@ -111,19 +103,16 @@ def load_object_meta(
         sym_max_step,
     )
 
+
 def read_frame(folder: Path, im_id: int, instance: int) -> dict[str, np.ndarray]:
     """Frame ``im_id`` of an object folder as stored: quad ``(4, H, W, C)`` and mask ``(H, W)`` (uint8 / uint16), encoded normals / nocs ``(H, W, 3)``.
 
     ``instance`` picks the BOP per-instance mask files ``{im_id}_{instance}.png`` where they exist.
     """
-    imgs = [
-        read_image(folder / POL_DIR / f"{im_id:06d}_{s}.png") for s in ANGLE_SUFFIXES
-    ]
+    imgs = [read_image(folder / POL_DIR / f"{im_id:06d}_{s}.png") for s in ANGLE_SUFFIXES]
     shapes = {im.shape for im in imgs}
     if len(shapes) != 1:
-        raise ValueError(
-            f"{folder / POL_DIR}: images of frame {im_id} differ in size: {sorted(shapes)}"
-        )
+        raise ValueError(f"{folder / POL_DIR}: images of frame {im_id} differ in size: {sorted(shapes)}")
     quad = np.stack([im if im.ndim == 3 else im[..., None] for im in imgs])
     # one object per image in the PPP-Net layout ({im_id}.png); BOP names per-object files {im_id}_{k}.png
     name = f"{im_id:06d}_{instance:06d}.png"
@@ -134,17 +123,14 @@ def read_frame(folder: Path, im_id: int, instance: int) -> dict[str, np.ndarray]
     if mask.ndim == 3:
         mask = mask[..., 0]
     if mask.shape != quad.shape[1:3]:
-        raise ValueError(
-            f"{mask_path}: size {mask.shape} differs from the polarised images {quad.shape[1:3]}"
-        )
+        raise ValueError(f"{mask_path}: size {mask.shape} differs from the polarised images {quad.shape[1:3]}")
     raw = {"quad": quad, "mask": mask}
     for key, what in (("normals", NORMALS_DIR), ("nocs", NOCS_DIR)):
         raw[key] = read_image(folder / what / name)
         if raw[key].shape[:2] != mask.shape:
-            raise ValueError(
-                f"{folder / what / name}: size {raw[key].shape[:2]} differs from the mask {mask.shape}"
-            )
+            raise ValueError(f"{folder / what / name}: size {raw[key].shape[:2]} differs from the mask {mask.shape}")
     return raw
+
 
 def decode_frame(raw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Arrays of :func:`read_frame` (or a window of them) -> quad ``(4, C, h, w)`` float32 in [0, 1], mask_visib, normals, nocs."""
@@ -157,11 +143,10 @@ def decode_frame(raw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         "nocs": decode_nocs(raw["nocs"]),
     }
 
+
 def _frame_offset(info: Mapping[str, Any], obj: ObjectModel) -> np.ndarray:
     """Translation from the re-centred mesh frame back to the frame of ``models_info`` (0 for pppkit data)."""
-    if all(f"min_{a}" in info for a in "xyz") and all(
-        f"size_{a}" in info for a in "xyz"
-    ):
+    if all(f"min_{a}" in info for a in "xyz") and all(f"size_{a}" in info for a in "xyz"):
         center = np.array(
             [info[f"min_{a}"] + 0.5 * info[f"size_{a}"] for a in "xyz"],
             dtype=np.float32,

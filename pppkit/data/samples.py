@@ -92,9 +92,7 @@ class ObjectMeta:
         info = dict(info)
         info.setdefault("unit", "m")
         self.sym_R, self.sym_t = symmetry_transforms(info, sym_max_step)
-        self.symmetric = bool(
-            info.get("symmetries_discrete") or info.get("symmetries_continuous")
-        )
+        self.symmetric = bool(info.get("symmetries_discrete") or info.get("symmetries_continuous"))
 
     @classmethod
     def from_object(cls, obj: ObjectModel, sym_max_step: float = 0.01) -> ObjectMeta:
@@ -140,9 +138,7 @@ def _jitter_box(bbox: Tensor, jitter: float, generator: torch.Generator) -> Tens
         return bbox
     u = torch.rand(4, generator=generator, dtype=bbox.dtype) * 2 - 1
     wh = bbox[2:].clamp_min(1.0)
-    return torch.cat(
-        [bbox[:2] + u[:2] * jitter * wh, wh * (1 + u[2:] * jitter).clamp_min(0.1)]
-    )
+    return torch.cat([bbox[:2] + u[:2] * jitter * wh, wh * (1 + u[2:] * jitter).clamp_min(0.1)])
 
 
 @dataclass(frozen=True)
@@ -278,18 +274,14 @@ def make_sample(
     K64 = K.to(torch.float64)[None]
     Kf = K.to(torch.float32)[None]
     local = center - center.new_tensor(origin)  # exact: integer offsets
-    quad_roi = crop_roi(quad.reshape(1, 4 * C, h, w), local, size, in_size).reshape(
-        4, C, in_size, in_size
-    )
+    quad_roi = crop_roi(quad.reshape(1, 4 * C, h, w), local, size, in_size).reshape(4, C, in_size, in_size)
     valid = mask_visib.to(torch.float32)[None, None]
     targets = torch.cat([nocs, normals], dim=0)[None].to(torch.float32)
     crop, ok = crop_roi_masked(targets, valid, local, size, out_size)
     nocs_roi = crop[0, :3]
     normals_roi = torch.nn.functional.normalize(crop[0, 3:], dim=0) * ok[0]
     R64, t64 = R.to(torch.float64)[None], t.to(torch.float64)[None]
-    site = site_encode(
-        t64, K64, center.to(torch.float64), size.to(torch.float64), out_size
-    )[0]
+    site = site_encode(t64, K64, center.to(torch.float64), size.to(torch.float64), out_size)[0]
     R_allo = egocentric_to_allocentric(R64, t64)[0]
     return {
         "quad": quad_roi.contiguous(),

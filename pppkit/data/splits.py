@@ -38,9 +38,7 @@ def _pick(ids: Sequence[int], fraction: float, seed: int, obj: str, stream: int,
     return sorted(picked)
 
 
-def split_validation(
-    train_ids: Sequence[int], val_fraction: float, seed: int, obj: str
-) -> tuple[list[int], list[int]]:
+def split_validation(train_ids: Sequence[int], val_fraction: float, seed: int, obj: str) -> tuple[list[int], list[int]]:
     """Split training frames into the frames to fit and the validation frames (the hash rule of :func:`make_split`).
 
     A frame is a validation frame when ``frame_uniform(seed, obj, im_id, 1) < val_fraction``; with
@@ -137,16 +135,12 @@ def load_split(root: str | Path) -> dict[str, Any]:
     """
     path = Path(root) / "split.json"
     if not path.is_file():
-        raise FileNotFoundError(
-            f"{path}: split file not found (write it, or use split='all')"
-        )
+        raise FileNotFoundError(f"{path}: split file not found (write it, or use split='all')")
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: invalid JSON ({err})") from err
     for key in ("train", "test", "val"):
         if (key != "val" or key in data) and not isinstance(data.get(key), dict):
-            raise ValueError(
-                f"{path}: missing key {key!r} (a mapping object name -> image ids)"
-            )
+            raise ValueError(f"{path}: missing key {key!r} (a mapping object name -> image ids)")
     return data

@@ -62,9 +62,7 @@ __all__ = ["write_dataset", "write_frame"]
 _WORKER: dict[str, Any] = {}  # the render settings of this (worker) process
 
 
-def write_frame(
-    folder: str | Path, im_id: int, frame: Frame, *, write_depth: bool = True
-) -> dict[str, Any]:
+def write_frame(folder: str | Path, im_id: int, frame: Frame, *, write_depth: bool = True) -> dict[str, Any]:
     """Write one frame's images into an object folder; return its record (GT, camera, info).
 
     The record is not written here (see :func:`write_dataset`, which writes it last).
@@ -117,8 +115,6 @@ def write_frame(
     }
 
 
-
-
 def _init_worker(
     objects: list[ObjectModel],
     camera: Camera,
@@ -150,9 +146,7 @@ def _render_task(task: tuple[int, int]) -> tuple[int, int]:
     w = _WORKER
     obj = w["objects"][k]
     folder = Path(w["root"]) / obj.name
-    frame = render_frame(
-        obj, seed=(w["seed"], obj.obj_id, im_id), camera=w["camera"], config=w["config"]
-    )
+    frame = render_frame(obj, seed=(w["seed"], obj.obj_id, im_id), camera=w["camera"], config=w["config"])
     record = write_frame(folder, im_id, frame, write_depth=w["write_depth"])
     write_json_atomic(folder / RECORDS_DIR / f"{im_id:06d}.json", record)
     return k, im_id
@@ -162,10 +156,7 @@ def _frame_done(folder: Path, im_id: int) -> bool:
     if not (folder / RECORDS_DIR / f"{im_id:06d}.json").is_file():
         return False
     names = [f"pol/{im_id:06d}_{s}.png" for s in ANGLE_SUFFIXES]
-    names += [
-        f"{d}/{im_id:06d}.png"
-        for d in (MASK_VISIB_DIR, NORMALS_DIR, NOCS_DIR)
-    ]
+    names += [f"{d}/{im_id:06d}.png" for d in (MASK_VISIB_DIR, NORMALS_DIR, NOCS_DIR)]
     return all((folder / n).is_file() for n in names)
 
 
@@ -375,19 +366,13 @@ def write_dataset(
             _render_task(task)
             bar.update()
     else:
-        ctx = (
-            mp.get_context("fork")
-            if "fork" in mp.get_all_start_methods()
-            else mp.get_context()
-        )
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
         with ctx.Pool(workers, initializer=_init_pool_worker, initargs=init) as pool:
             for _ in pool.imap_unordered(_render_task, todo, chunksize=1):
                 bar.update()
     bar.close()
     split_data: dict[str, Any] = {"train": {}, "val": {}, "test": {}}
-    if (
-        root / "split.json"
-    ).is_file():  # keep the splits of objects rendered by earlier calls
+    if (root / "split.json").is_file():  # keep the splits of objects rendered by earlier calls
         split_data = {"val": {}, **load_split(root)}
     split_data.update(train_fraction=split, val_fraction=val_fraction, seed=seed)
     for obj in objs:

@@ -13,6 +13,7 @@ from pppkit._units import BOP_UNITS, metres_per_unit
 
 PathLike = str | Path
 
+
 def unit_scale(unit: str) -> float:
     """Metres per on-disk unit (``"mm"`` or ``"m"``)."""
     return metres_per_unit(unit, allowed=BOP_UNITS)

@@ -42,7 +42,9 @@ def load_bop_detections(path: PathLike) -> dict[tuple[int, int], list[dict[str, 
         where = f"detection {i}"
         scene_id = integer(get_key(det, "scene_id", path, where), path, f"{where}.scene_id")
         im_id = integer(get_key(det, "image_id", path, where), path, f"{where}.image_id")
-        entry = {k: v for k, v in det.items() if k not in ("scene_id", "image_id", "category_id", "bbox", "score", "time")}
+        entry = {
+            k: v for k, v in det.items() if k not in ("scene_id", "image_id", "category_id", "bbox", "score", "time")
+        }
         entry["obj_id"] = integer(get_key(det, "category_id", path, where), path, f"{where}.category_id")
         entry["bbox"] = numbers(get_key(det, "bbox", path, where), 4, path, f"{where}.bbox")
         entry["score"] = number(get_key(det, "score", path, where), path, f"{where}.score")

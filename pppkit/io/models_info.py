@@ -74,9 +74,13 @@ def load_models_info(path: PathLike) -> dict[int, dict[str, Any]]:
         for key in _LENGTH_KEYS:
             new[key] = number(get_key(entry, key, path, where), path, f"{where}.{key}") * 1e-3
         if "symmetries_discrete" in entry:
-            new["symmetries_discrete"] = _discrete(entry["symmetries_discrete"], 1e-3, path, f"{where}.symmetries_discrete")
+            new["symmetries_discrete"] = _discrete(
+                entry["symmetries_discrete"], 1e-3, path, f"{where}.symmetries_discrete"
+            )
         if "symmetries_continuous" in entry:
-            new["symmetries_continuous"] = _continuous(entry["symmetries_continuous"], 1e-3, path, f"{where}.symmetries_continuous")
+            new["symmetries_continuous"] = _continuous(
+                entry["symmetries_continuous"], 1e-3, path, f"{where}.symmetries_continuous"
+            )
         new["extents"] = np.array([new["size_x"], new["size_y"], new["size_z"]])
         new["unit"] = "m"
         out[obj_id] = new

@@ -19,7 +19,7 @@ HEADER = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 # What the BOP toolkit's ``inout.parse_result_filename`` can split back: it takes the base name up
 # to the first '.', the method up to the first '_', then DATASET-SPLIT[-SPLITTYPE] split on '-'.
 _PART = {
-    "method": re.compile(r"^[A-Za-z0-9-]+$"),      # a '-' inside the method parses
+    "method": re.compile(r"^[A-Za-z0-9-]+$"),  # a '-' inside the method parses
     "dataset": re.compile(r"^[A-Za-z0-9]+$"),
     "split": re.compile(r"^[A-Za-z0-9]+$"),
     "split_type": re.compile(r"^[A-Za-z0-9]+$"),
@@ -109,7 +109,9 @@ def bop_rows(
     Rs = np.asarray(to_list(R), dtype=np.float64)
     ts = np.asarray(to_list(t), dtype=np.float64)
     if any(x.size != B for x in ids) or Rs.size != 9 * B or ts.size != 3 * B:
-        raise ValueError(f"bop_rows: expected B ids, (B, 3, 3) R and (B, 3) t with B={B}, got sizes {[x.size for x in ids]}, {Rs.size}, {ts.size}")
+        raise ValueError(
+            f"bop_rows: expected B ids, (B, 3, 3) R and (B, 3) t with B={B}, got sizes {[x.size for x in ids]}, {Rs.size}, {ts.size}"
+        )
     scores = np.ones(B) if score is None else np.asarray(to_list(score))
     times = -np.ones(B) if time is None else np.asarray(to_list(time))
     keep = np.ones(B, dtype=bool) if success is None else np.asarray(to_list(success)) > 0
@@ -117,8 +119,15 @@ def bop_rows(
         raise ValueError(f"bop_rows: score, time and success must have B={B} entries")
     Rs, ts = Rs.reshape(B, 3, 3), ts.reshape(B, 3)
     return [
-        {"scene_id": int(ids[0][b]), "im_id": int(ids[1][b]), "obj_id": int(ids[2][b]), "score": float(scores[b]),
-         "R": Rs[b], "t": ts[b], "time": float(times[b])}
+        {
+            "scene_id": int(ids[0][b]),
+            "im_id": int(ids[1][b]),
+            "obj_id": int(ids[2][b]),
+            "score": float(scores[b]),
+            "R": Rs[b],
+            "t": ts[b],
+            "time": float(times[b]),
+        }
         for b in range(B)
         if keep[b]
     ]
@@ -163,7 +172,9 @@ def write_bop_results(path: PathLike, rows: Iterable[Mapping[str, Any]]) -> None
         key = (int(row["scene_id"]), int(row["im_id"]))
         time = float(row["time"])
         if times.setdefault(key, time) != time:
-            raise ValueError(f"{path}: row {i}: scene {key[0]} image {key[1]} has times {times[key]} and {time}; BOP needs one time per image")
+            raise ValueError(
+                f"{path}: row {i}: scene {key[0]} image {key[1]} has times {times[key]} and {time}; BOP needs one time per image"
+            )
         lines.append([key[0], key[1], int(row["obj_id"]), repr(float(row["score"])), _fmt(R), _fmt(t), repr(time)])
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as f:
@@ -203,8 +214,13 @@ def read_bop_results(path: PathLike) -> list[dict[str, Any]]:
             try:
                 R = np.array(fields[4].split(), dtype=np.float64)
                 t = np.array(fields[5].split(), dtype=np.float64)
-                row = {"scene_id": int(fields[0]), "im_id": int(fields[1]), "obj_id": int(fields[2]),
-                       "score": float(fields[3]), "time": float(fields[6])}
+                row = {
+                    "scene_id": int(fields[0]),
+                    "im_id": int(fields[1]),
+                    "obj_id": int(fields[2]),
+                    "score": float(fields[3]),
+                    "time": float(fields[6]),
+                }
             except ValueError as err:
                 raise ValueError(f"{path}: line {line_no}: {err}") from err
             if R.size != 9 or t.size != 3:
@@ -213,5 +229,3 @@ def read_bop_results(path: PathLike) -> list[dict[str, Any]]:
             row["t"] = t * 1e-3
             out.append(row)
     return out
-
-

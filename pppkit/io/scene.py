@@ -71,8 +71,13 @@ def save_scene_gt(path: PathLike, gt: Mapping[int, Sequence[Mapping[str, Any]]],
     for im_id, objs in gt.items():
         data[str(int(im_id))] = [
             {
-                "cam_R_m2c": numbers(to_list(get_key(o, "R", path, f"image {im_id}[{i}]")), 9, path, f"image {im_id}[{i}].R").tolist(),
-                "cam_t_m2c": (numbers(to_list(get_key(o, "t", path, f"image {im_id}[{i}]")), 3, path, f"image {im_id}[{i}].t") / scale).tolist(),
+                "cam_R_m2c": numbers(
+                    to_list(get_key(o, "R", path, f"image {im_id}[{i}]")), 9, path, f"image {im_id}[{i}].R"
+                ).tolist(),
+                "cam_t_m2c": (
+                    numbers(to_list(get_key(o, "t", path, f"image {im_id}[{i}]")), 3, path, f"image {im_id}[{i}].t")
+                    / scale
+                ).tolist(),
                 "obj_id": int(get_key(o, "obj_id", path, f"image {im_id}[{i}]")),
             }
             for i, o in enumerate(objs)
@@ -105,7 +110,11 @@ def load_scene_camera(path: PathLike, unit: str = "mm") -> dict[int, dict[str, A
     out = {}
     for im_id, cam in int_keyed(read_json(path), path, "image id").items():
         where = f"image {im_id}"
-        entry = {k: v for k, v in cam.items() if k not in ("cam_K", "cam_R_w2c", "cam_t_w2c")} if isinstance(cam, Mapping) else {}
+        entry = (
+            {k: v for k, v in cam.items() if k not in ("cam_K", "cam_R_w2c", "cam_t_w2c")}
+            if isinstance(cam, Mapping)
+            else {}
+        )
         entry["K"] = numbers(get_key(cam, "cam_K", path, where), 9, path, f"{where}.cam_K").reshape(3, 3)
         entry["depth_scale"] = number(cam.get("depth_scale", 1.0), path, f"{where}.depth_scale")
         if "cam_R_w2c" in cam:

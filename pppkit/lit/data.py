@@ -47,7 +47,9 @@ def ensure_dataset(data_cfg: Mapping[str, Any], *, force: bool = False, progress
     render = cfg.get("render")
     if not render or cfg.get("root") is None:
         if force:
-            raise ValueError("data: nothing to render — the config needs `root` and a `render` section (e.g. data=simulated)")
+            raise ValueError(
+                "data: nothing to render — the config needs `root` and a `render` section (e.g. data=simulated)"
+            )
         return None
     from pppkit.data import write_dataset
 

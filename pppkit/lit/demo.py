@@ -29,7 +29,9 @@ from typing import Any
 __all__ = ["comparison_table", "main", "run_demo"]
 
 
-def comparison_table(untrained: dict[str, Any], trained: dict[str, Any], methods: Sequence[str] = ("patch", "ransac")) -> str:
+def comparison_table(
+    untrained: dict[str, Any], trained: dict[str, Any], methods: Sequence[str] = ("patch", "ransac")
+) -> str:
     """Markdown table of mean ADD(-S) recall (%) at 0.02/0.05/0.1 d, untrained vs trained, per solver.
 
     Args:
@@ -67,7 +69,10 @@ def _degrees(value: float | None) -> str:
 
 
 def run_demo(
-    out_dir: str | Path = "outputs/demo", overrides: Sequence[str] = (), steps: int | None = None, threads: int | None = None
+    out_dir: str | Path = "outputs/demo",
+    overrides: Sequence[str] = (),
+    steps: int | None = None,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Run the demo end to end; returns a summary dict (also written to ``<out_dir>/demo.json``).
 
@@ -98,7 +103,10 @@ def run_demo(
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
 
-    print(f"[demo] 1/4 rendering {list(cfg.data.objects)} × {cfg.data.render.num_frames} frames into {cfg.data.root}", flush=True)
+    print(
+        f"[demo] 1/4 rendering {list(cfg.data.objects)} × {cfg.data.render.num_frames} frames into {cfg.data.root}",
+        flush=True,
+    )
     t0 = time.perf_counter()
     ensure_dataset(cfg.data)
     timings["render_s"] = time.perf_counter() - t0
@@ -108,8 +116,12 @@ def run_demo(
     print("[demo] 2/4 evaluating the untrained network (the training run's initialisation)", flush=True)
     t0 = time.perf_counter()
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # the same initialisation as run_train's
-    untrained = PPPLitModule(model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp)
-    before = evaluate_net(untrained.net, datamodule, cfg.eval, cfg.pnp, out / "untrained", objects=objects, meta={"model": "untrained"})
+    untrained = PPPLitModule(
+        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp
+    )
+    before = evaluate_net(
+        untrained.net, datamodule, cfg.eval, cfg.pnp, out / "untrained", objects=objects, meta={"model": "untrained"}
+    )
     timings["eval_untrained_s"] = time.perf_counter() - t0
 
     print(
@@ -128,7 +140,12 @@ def run_demo(
     curve = out / "learning_curve.png"
     metrics_csv = out / "train" / "logs" / "metrics.csv"
     if metrics_csv.is_file():
-        plot_learning_curve(metrics_csv, curve, val_key=f"val/{cfg.pnp.primary}/add_s@0.1d", title="pppkit demo: training loss and validation ADD(-S)@0.1d")
+        plot_learning_curve(
+            metrics_csv,
+            curve,
+            val_key=f"val/{cfg.pnp.primary}/add_s@0.1d",
+            title="pppkit demo: training loss and validation ADD(-S)@0.1d",
+        )
     methods = list(cfg.pnp.methods)
     table = comparison_table(before.report, after.report, methods)
     primary = str(cfg.pnp.primary)
@@ -187,7 +204,9 @@ def run_demo(
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Console entry point ``pppkit-demo`` (= ``python -m pppkit.lit.demo`` = ``make demo``)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     parser.add_argument("--steps", type=int, default=None, help="optimisation steps (default: experiment/demo.yaml)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: every core)")

@@ -165,7 +165,9 @@ def evaluate(
                 break
             if seen + B > max_samples:
                 keep = max_samples - seen
-                batch = {k: (v[:keep] if isinstance(v, Tensor) and v.shape[:1] == (B,) else v) for k, v in batch.items()}
+                batch = {
+                    k: (v[:keep] if isinstance(v, Tensor) and v.shape[:1] == (B,) else v) for k, v in batch.items()
+                }
                 B = keep
         pred = predict_rois(net, batch, methods, ransac)
         for stage, ms in pred.time_ms.items():
@@ -185,7 +187,12 @@ def evaluate(
         shown = min(B, max(overlays - len(overlay_images), 0))
         if shown:
             errors = add_or_adds(
-                res.R[:shown], res.t[:shown], batch["R"][:shown], batch["t"][:shown], batch["points"][:shown], batch["symmetric"][:shown]
+                res.R[:shown],
+                res.t[:shown],
+                batch["R"][:shown],
+                batch["t"][:shown],
+                batch["points"][:shown],
+                batch["symmetric"][:shown],
             )
         for i in range(B):
             obj_id = int(batch["obj_id"][i])
@@ -194,7 +201,9 @@ def evaluate(
             if i < shown:
                 image = to_display(batch["quad"][i].mean(0))
                 overlay_images.append(
-                    draw_box_overlay(image, batch["K_roi"][i], batch["extents"][i], batch["R"][i], batch["t"][i], res.R[i], res.t[i])
+                    draw_box_overlay(
+                        image, batch["K_roi"][i], batch["extents"][i], batch["R"][i], batch["t"][i], res.R[i], res.t[i]
+                    )
                 )
                 overlay_labels.append(
                     overlay_title(name, int(_ids(batch, "im_id", B)[i]), float(errors[i]), float(batch["diameter"][i]))
@@ -208,7 +217,13 @@ def evaluate(
         raise ValueError("evaluate: the test set yielded no ROIs")
     poses = {m: {k: torch.cat(v).numpy() for k, v in c.items()} for m, c in collected.items()}
     timing = {s: float(np.median(stage_times[s])) for s in STAGES if stage_times.get(s)}
-    result = EvalResult(metrics=evaluator.to_json(), timing_ms=timing, num_rois=seen, details_md=evaluator_markdown(evaluator), poses=poses)
+    result = EvalResult(
+        metrics=evaluator.to_json(),
+        timing_ms=timing,
+        num_rois=seen,
+        details_md=evaluator_markdown(evaluator),
+        poses=poses,
+    )
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -216,7 +231,9 @@ def evaluate(
         for method, p in poses.items():
             result.files[f"bop_{method}"] = _write_bop(out / bop_names[method], p, shared_ms + timing.get(method, 0.0))
         if overlay_images:
-            result.files["overlays"] = save_overlays(out / "pictures" / f"overlays_{primary}.png", overlay_images, overlay_labels)
+            result.files["overlays"] = save_overlays(
+                out / "pictures" / f"overlays_{primary}.png", overlay_images, overlay_labels
+            )
         if sheet_rows:
             result.files["sheet"] = save_sheet(out / "pictures" / "sheet.png", sheet_rows, sheet_labels)
     return result

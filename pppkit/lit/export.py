@@ -32,7 +32,12 @@ def run_export(cfg: Mapping[str, Any], out_dir: str | Path) -> dict[str, Any]:
     out_dir.mkdir(parents=True, exist_ok=True)
     net = net_from_checkpoint(load_checkpoint(cfg["ckpt"]))
     check = example_inputs(net, batch=int(cfg.get("check_batch", 3)), seed=int(cfg.get("seed", 0)))
-    summary: dict[str, Any] = {"checkpoint": str(cfg["ckpt"]), "inputs": list(INPUT_NAMES), "files": {}, "max_abs_diff": {}}
+    summary: dict[str, Any] = {
+        "checkpoint": str(cfg["ckpt"]),
+        "inputs": list(INPUT_NAMES),
+        "files": {},
+        "max_abs_diff": {},
+    }
     for fmt in formats:
         path = out_dir / EXPORT_FORMATS[fmt]
         if fmt == "onnx":

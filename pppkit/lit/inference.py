@@ -133,4 +133,3 @@ def predict_rois(
         )
         times["ransac"] = (_tick(device) - t0) * 1e3 / B
     return RoiPrediction(output=out, poses=poses, time_ms=times, priors=priors)
-

@@ -7,7 +7,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import lightning as L
-import torch
 from torch import Tensor
 
 from pppkit.lit.inference import METHODS, predict_rois
@@ -138,7 +137,9 @@ class PPPLitModule(L.LightningModule):
     # ------------------------------------------------------------------ forward / loss
     def forward(self, batch: Mapping[str, Tensor], pnp_maps: Any = None) -> Any:
         """PPP-Net on a batch; ``pnp_maps`` as in :meth:`pppkit.models.PPPNet.forward`."""
-        return self.net(batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"], pnp_maps=pnp_maps)
+        return self.net(
+            batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"], pnp_maps=pnp_maps
+        )
 
     def compute_loss(self, out: Any, batch: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
         """Paper loss: L_R (symmetry-aware point matching) + L_center + L_z + L_mask + L_normals + L_xyz."""
@@ -214,7 +215,10 @@ class PPPLitModule(L.LightningModule):
     def configure_optimizers(self) -> dict[str, Any]:
         optimizer = build_optimizer(self.hparams["optim"], self.parameter_groups())
         total = int(self.trainer.estimated_stepping_batches) if self._trainer is not None else 1
-        return {"optimizer": optimizer, "lr_scheduler": build_scheduler(self.hparams["scheduler"], optimizer, max(1, total))}
+        return {
+            "optimizer": optimizer,
+            "lr_scheduler": build_scheduler(self.hparams["scheduler"], optimizer, max(1, total)),
+        }
 
 
 #: The paper's recipe (Adam, lr 1e-4; lr halved every 50 epochs), used for keys a config leaves out.

@@ -48,7 +48,9 @@ def box_corners(extents: Tensor) -> Tensor:
     """
     if extents.dim() != 2 or extents.shape[-1] != 3:
         raise ValueError(f"extents: expected (B, 3), got {tuple(extents.shape)}")
-    bits = torch.tensor([[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=extents.dtype, device=extents.device)
+    bits = torch.tensor(
+        [[(i >> 2) & 1, (i >> 1) & 1, i & 1] for i in range(8)], dtype=extents.dtype, device=extents.device
+    )
     return (bits - 0.5)[None] * extents[:, None, :]
 
 
@@ -113,7 +115,9 @@ def normals_to_rgb(normals: Tensor, mask: Tensor | None = None) -> np.ndarray:
     return (rgb.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
 
 
-def draw_box_overlay(image: np.ndarray, K: Tensor, extents: Tensor, R_gt: Tensor, t_gt: Tensor, R_pred: Tensor, t_pred: Tensor) -> np.ndarray:
+def draw_box_overlay(
+    image: np.ndarray, K: Tensor, extents: Tensor, R_gt: Tensor, t_gt: Tensor, R_pred: Tensor, t_pred: Tensor
+) -> np.ndarray:
     """Draw the GT box (green) and the predicted box (blue) of one object on a copy of ``image``.
 
     Args:
@@ -166,7 +170,9 @@ def grid_figure(
     from matplotlib.colors import Normalize
 
     rows, cols = len(tiles), max(len(r) for r in tiles)
-    fig, axes = plt.subplots(rows, cols, figsize=(1.9 * cols, 1.9 * rows + 0.3 + (0.5 if colour_bars else 0.0)), squeeze=False)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(1.9 * cols, 1.9 * rows + 0.3 + (0.5 if colour_bars else 0.0)), squeeze=False
+    )
     for i, row in enumerate(tiles):
         for j in range(cols):
             ax = axes[i][j]
@@ -216,7 +222,9 @@ def overlay_title(name: str, image_id: int, error: float, diameter: float) -> st
     return f"{head}\nADD(-S) {1e3 * error:.1f} mm ({error / diameter:.2f} d)"
 
 
-def save_overlays(path: str | Path, images: Sequence[np.ndarray], labels: Sequence[str] | None = None, cols: int = 4) -> Path:
+def save_overlays(
+    path: str | Path, images: Sequence[np.ndarray], labels: Sequence[str] | None = None, cols: int = 4
+) -> Path:
     """Save box overlays (from :func:`draw_box_overlay`) as one PNG grid, ``labels`` above each; returns the path."""
     labels = list(labels) if labels is not None else [""] * len(images)
     rows = [list(images[i : i + cols]) for i in range(0, len(images), cols)]
@@ -224,7 +232,17 @@ def save_overlays(path: str | Path, images: Sequence[np.ndarray], labels: Sequen
     return _save_figure(grid_figure(rows, tile_titles=titles), Path(path))
 
 
-SHEET_COLUMNS = ("input (S0/2)", "DOLP", "AOLP", "prior N_d", "prior N_s1", "pred normals", "GT normals", "pred NOCS", "GT NOCS")
+SHEET_COLUMNS = (
+    "input (S0/2)",
+    "DOLP",
+    "AOLP",
+    "prior N_d",
+    "prior N_s1",
+    "pred normals",
+    "GT normals",
+    "pred NOCS",
+    "GT NOCS",
+)
 #: The sheet's scalar maps and their colour maps: DOLP in [0, 1] (viridis), AOLP in [0, π) (hsv, cyclic).
 SHEET_COLOUR_BARS: SheetColourBars = {1: ("viridis", 0.0, 1.0, "DOLP"), 2: ("hsv", 0.0, math.pi, "AOLP (rad)")}
 

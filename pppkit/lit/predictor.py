@@ -61,7 +61,9 @@ def image_to_quad(
         raise TypeError(f"image must be a Tensor or ndarray, got {type(image).__name__}")
     if x.is_floating_point():
         if bits is not None or align != "low":
-            raise TypeError(f"bits and align describe integer images, got {x.dtype} with bits={bits!r}, align={align!r}")
+            raise TypeError(
+                f"bits and align describe integer images, got {x.dtype} with bits={bits!r}, align={align!r}"
+            )
         default_scale = 1.0
     else:
         default_scale = 1.0 / (2**bits - 1 if bits is not None else float(torch.iinfo(x.dtype).max))
@@ -70,7 +72,9 @@ def image_to_quad(
             raise ValueError(f"image: a raw mosaic must be (H, W), got {tuple(x.shape)}")
         x = demosaic(x[None], pattern, bits=bits, align=align)[0]
     elif x.ndim != 4 or x.shape[0] != 4:
-        raise ValueError(f"image: expected a quadruplet (4, C, H, W) or a raw (H, W) with pattern=, got {tuple(x.shape)}")
+        raise ValueError(
+            f"image: expected a quadruplet (4, C, H, W) or a raw (H, W) with pattern=, got {tuple(x.shape)}"
+        )
     elif not x.is_floating_point():
         x = sensor_counts(x, bits, align)
     return x.float() * (default_scale if scale is None else float(scale))
@@ -151,9 +155,17 @@ class Predictor:
         ids = [int(i) for i in np.asarray(obj_ids).reshape(-1)]
         if len(ids) != boxes_t.shape[0]:
             raise ValueError(f"obj_ids: expected {boxes_t.shape[0]} ids (one per box), got {len(ids)}")
-        missing = sorted({i for i in ids if i not in self.objects or "eta" not in self.objects[i] or "extents" not in self.objects[i]})
+        missing = sorted(
+            {
+                i
+                for i in ids
+                if i not in self.objects or "eta" not in self.objects[i] or "extents" not in self.objects[i]
+            }
+        )
         if missing:
-            raise ValueError(f"obj_ids {missing}: unknown objects (pass objects=[{{'obj_id', 'eta', 'extents'}}]); known: {sorted(self.objects)}")
+            raise ValueError(
+                f"obj_ids {missing}: unknown objects (pass objects=[{{'obj_id', 'eta', 'extents'}}]); known: {sorted(self.objects)}"
+            )
         if quad.ndim != 4 or quad.shape[0] != 4:
             raise ValueError(f"quad: expected (4, C, H, W), got {tuple(quad.shape)}")
         N = boxes_t.shape[0]
@@ -162,7 +174,9 @@ class Predictor:
         K_t = torch.as_tensor(np.asarray(K, dtype=np.float32)).reshape(3, 3)[None].expand(N, 3, 3).contiguous()
         center, size = self.roi.square(boxes_t)  # as the test-time data pipeline (make_sample) does
         batch = {
-            "quad": self._crop(quad.float().reshape(4 * C, H, W), boxes_t, center, size).reshape(N, 4, C, self.in_size, self.in_size),
+            "quad": self._crop(quad.float().reshape(4 * C, H, W), boxes_t, center, size).reshape(
+                N, 4, C, self.in_size, self.in_size
+            ),
             "eta": torch.tensor([float(self.objects[i]["eta"]) for i in ids]),
             "extents": torch.tensor([list(map(float, self.objects[i]["extents"])) for i in ids]),
             "K": K_t,
@@ -258,4 +272,10 @@ class Predictor:
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
         pol = PolarPriors(compile=False)(pooled, batch["eta"])
         rays = view_directions(roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s), s, s)
-        return {"dolp": pol.dolp, "aolp": pol.aolp, "normals": out.normals, "view_dirs": rays, "mask": out.mask_logits > 0}
+        return {
+            "dolp": pol.dolp,
+            "aolp": pol.aolp,
+            "normals": out.normals,
+            "view_dirs": rays,
+            "mask": out.mask_logits > 0,
+        }

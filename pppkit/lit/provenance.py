@@ -63,7 +63,9 @@ def _label(obj: Mapping[str, Any]) -> str:
     return f"{obj['name']} (obj_id {obj['obj_id']})"
 
 
-def check_known_objects(model_objects: Sequence[Mapping[str, Any]], data_objects: Sequence[Mapping[str, Any]], where: str) -> None:
+def check_known_objects(
+    model_objects: Sequence[Mapping[str, Any]], data_objects: Sequence[Mapping[str, Any]], where: str
+) -> None:
     """Raise ``ValueError`` when the data holds an object the model was not trained on (by obj_id and name).
 
     Args:
@@ -147,6 +149,8 @@ def describe_line(facts: Mapping[str, Any]) -> str:
         fp = "no dataset fingerprint (real data or rendered before fingerprints)"
     else:
         versus = facts["fingerprint_vs_training"]
-        note = {"same": "same as the training data", "unknown": "training data's not recorded"}.get(versus, f"training data {versus}")
+        note = {"same": "same as the training data", "unknown": "training data's not recorded"}.get(
+            versus, f"training data {versus}"
+        )
         fp = f"dataset fingerprint {facts['fingerprint']} ({note})"
     return f"evaluating {facts['dataset']}, split {facts['split']}: {facts['num_rois']} ROIs of {objects}; {fp}"

@@ -79,7 +79,10 @@ def _errors_table(metrics: Mapping[str, Any], methods: Sequence[str]) -> str:
 
 
 def _normals_table(normals: Mapping[str, Any]) -> str:
-    lines = ["| object | pixels | mean (°) | median (°) | < 11.25° (%) | < 22.5° (%) | < 30° (%) |", "|---|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| object | pixels | mean (°) | median (°) | < 11.25° (%) | < 22.5° (%) | < 30° (%) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for name, s in [*normals["objects"].items(), ("**all**", normals["all"])]:
         lines.append(
             f"| {name} | {s.get('pixels', 0)} | {_num(s.get('mean'))} | {_num(s.get('median'))} | "
@@ -91,8 +94,12 @@ def _normals_table(normals: Mapping[str, Any]) -> str:
 def _timing_table(timing: Mapping[str, float]) -> str:
     stages = [s for s in STAGE_TITLES if s in timing]
     network = timing.get("priors", 0.0) + timing.get("network", 0.0)
-    header = [STAGE_TITLES[s] for s in stages] + [f"total with {METHOD_TITLES[m]}" for m in ("patch", "ransac") if m in timing]
-    cells = [_num(timing[s], ".1f") for s in stages] + [_num(network + timing[m], ".1f") for m in ("patch", "ransac") if m in timing]
+    header = [STAGE_TITLES[s] for s in stages] + [
+        f"total with {METHOD_TITLES[m]}" for m in ("patch", "ransac") if m in timing
+    ]
+    cells = [_num(timing[s], ".1f") for s in stages] + [
+        _num(network + timing[m], ".1f") for m in ("patch", "ransac") if m in timing
+    ]
     return "\n".join(["| " + " | ".join(header) + " |", "|" + "---:|" * len(header), "| " + " | ".join(cells) + " |"])
 
 
@@ -102,7 +109,9 @@ def build_report(result: EvalResult, info: Mapping[str, Any]) -> dict[str, Any]:
     summary: dict[str, Any] = {}
     for m in methods:
         mean = result.metrics["methods"][m]["mean"]
-        summary[m] = {k: mean.get(k) for k in [*(f"add_s@{t:g}d" for t in THRESHOLDS), "re_median", "te_median", "failures", "n"]}
+        summary[m] = {
+            k: mean.get(k) for k in [*(f"add_s@{t:g}d" for t in THRESHOLDS), "re_median", "te_median", "failures", "n"]
+        }
     summary["normals"] = dict(result.metrics["normals"]["all"])
     return {
         "info": dict(info),
@@ -119,7 +128,9 @@ def primary_score(report: Mapping[str, Any], method: str) -> float | None:
     return None if value is None else float(value)
 
 
-def write_report(out_dir: str | Path, result: EvalResult, info: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Path]]:
+def write_report(
+    out_dir: str | Path, result: EvalResult, info: Mapping[str, Any]
+) -> tuple[dict[str, Any], dict[str, Path]]:
     """Write ``report.json`` and ``report.md`` into ``out_dir``.
 
     Args:
@@ -154,7 +165,9 @@ def write_report(out_dir: str | Path, result: EvalResult, info: Mapping[str, Any
         "",
         "## Normal errors (predicted vs GT, GT mask)",
         "",
-        _normals_table(result.metrics["normals"]) if result.metrics["normals"]["all"].get("pixels") else "(no normals head in this variant)",
+        _normals_table(result.metrics["normals"])
+        if result.metrics["normals"]["all"].get("pixels")
+        else "(no normals head in this variant)",
         "",
         "## Time per ROI (ms, median over batches)",
         "",
@@ -173,7 +186,9 @@ def write_report(out_dir: str | Path, result: EvalResult, info: Mapping[str, Any
     ]
     paths = {"report_md": out / "report.md", "report_json": out / "report.json"}
     paths["report_md"].write_text("\n".join(md), encoding="utf-8")
-    paths["report_json"].write_text(json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8")
+    paths["report_json"].write_text(
+        json.dumps(report, indent=2, allow_nan=False, default=_json_default), encoding="utf-8"
+    )
     return report, paths
 
 
@@ -210,28 +225,60 @@ def evaluator_markdown(ev: PoseEvaluator) -> str:
     ids = sorted({o for r in res["methods"].values() for o in r["objects"]})
     main_k = 0.1 if 0.1 in ev.thresholds else ev.thresholds[-1]
     key = f"add_s@{main_k:g}d"
-    lines = [f"### ADD(-S) recall (%) at {main_k:g}·d", "", "| object | " + " | ".join(ev.methods) + " |", "|---|" + "---:|" * len(ev.methods)]
+    lines = [
+        f"### ADD(-S) recall (%) at {main_k:g}·d",
+        "",
+        "| object | " + " | ".join(ev.methods) + " |",
+        "|---|" + "---:|" * len(ev.methods),
+    ]
     for o in ids:
-        cells = [_pct(res["methods"][m]["objects"][o][key]) if o in res["methods"][m]["objects"] else "–" for m in ev.methods]
+        cells = [
+            _pct(res["methods"][m]["objects"][o][key]) if o in res["methods"][m]["objects"] else "–" for m in ev.methods
+        ]
         lines.append(f"| {ev.object_names.get(o, str(o))} | " + " | ".join(cells) + " |")
-    lines.append("| **mean** | " + " | ".join(_pct(res["methods"][m]["mean"].get(key, math.nan)) for m in ev.methods) + " |")
-    cols = ["N", "fail"] + [f"ADD(-S)@{k:g}d" for k in ev.thresholds] + ["Re mean (°)", "Re med (°)", "te mean (cm)", "te med (cm)", "5°5cm", "Proj@5px"]
+    lines.append(
+        "| **mean** | " + " | ".join(_pct(res["methods"][m]["mean"].get(key, math.nan)) for m in ev.methods) + " |"
+    )
+    cols = (
+        ["N", "fail"]
+        + [f"ADD(-S)@{k:g}d" for k in ev.thresholds]
+        + ["Re mean (°)", "Re med (°)", "te mean (cm)", "te med (cm)", "5°5cm", "Proj@5px"]
+    )
     if ev.bop_errors:
         cols += ["AR_MSSD", "AR_MSPD"]
     cols.append("time (ms)")
     for m in ev.methods:
         lines += ["", f"### {m}", "", "| object | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
         r = res["methods"][m]
-        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in r["objects"].items()] + ([("**mean**", r["mean"])] if r["mean"] else []):
+        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in r["objects"].items()] + (
+            [("**mean**", r["mean"])] if r["mean"] else []
+        ):
             cells = [str(s["n"]), str(s["failures"])] + [_pct(s[f"add_s@{k:g}d"]) for k in ev.thresholds]
-            cells += [_num(s["re_mean"]), _num(s["re_median"]), _num(100 * s["te_mean"]), _num(100 * s["te_median"]), _pct(s["5deg5cm"]), _pct(s["proj@5px"])]
+            cells += [
+                _num(s["re_mean"]),
+                _num(s["re_median"]),
+                _num(100 * s["te_mean"]),
+                _num(100 * s["te_median"]),
+                _pct(s["5deg5cm"]),
+                _pct(s["proj@5px"]),
+            ]
             if ev.bop_errors:
                 cells += [_pct(s["ar_mssd"]), _pct(s["ar_mspd"])]
             cells.append(_num(s["time_ms"], ".1f"))
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     normals = res["normals"]
     if normals["all"]["pixels"]:
-        lines += ["", "### Normals", "", "| object | pixels | mean (°) | median (°) | <11.25° (%) | <22.5° (%) | <30° (%) |", "|---|---:|---:|---:|---:|---:|---:|"]
-        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in normals["objects"].items()] + [("**all**", normals["all"])]:
-            lines.append(f"| {name} | {s['pixels']} | {_num(s['mean'])} | {_num(s['median'])} | {_num(s['pct_11_25'], '.1f')} | {_num(s['pct_22_5'], '.1f')} | {_num(s['pct_30'], '.1f')} |")
+        lines += [
+            "",
+            "### Normals",
+            "",
+            "| object | pixels | mean (°) | median (°) | <11.25° (%) | <22.5° (%) | <30° (%) |",
+            "|---|---:|---:|---:|---:|---:|---:|",
+        ]
+        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in normals["objects"].items()] + [
+            ("**all**", normals["all"])
+        ]:
+            lines.append(
+                f"| {name} | {s['pixels']} | {_num(s['mean'])} | {_num(s['median'])} | {_num(s['pct_11_25'], '.1f')} | {_num(s['pct_22_5'], '.1f')} | {_num(s['pct_30'], '.1f')} |"
+            )
     return "\n".join(lines) + "\n"

@@ -21,7 +21,13 @@ from pppkit.lit.curves import plot_learning_curve
 from pppkit.lit.data import build_datamodule, ensure_dataset, object_info
 from pppkit.lit.evaluation import EvalResult, evaluate
 from pppkit.lit.module import PPPLitModule, plain
-from pppkit.lit.provenance import check_known_objects, data_record, describe_evaluation, describe_line, with_absolute_root
+from pppkit.lit.provenance import (
+    check_known_objects,
+    data_record,
+    describe_evaluation,
+    describe_line,
+    with_absolute_root,
+)
 from pppkit.lit.report import primary_score, write_report
 
 __all__ = [
@@ -145,9 +151,13 @@ def build_logger(logger_cfg: Mapping[str, Any] | None, run_dir: Path) -> Any:
     if not logger_cfg:
         return False
     if not isinstance(logger_cfg, Mapping):
-        raise ValueError(f"logger: expected a logger config (choose one with logger=csv|tensorboard|mlflow|wandb|none), got {logger_cfg!r}")
+        raise ValueError(
+            f"logger: expected a logger config (choose one with logger=csv|tensorboard|mlflow|wandb|none), got {logger_cfg!r}"
+        )
     if "_target_" not in logger_cfg:
-        raise ValueError(f"logger: a logger config needs a _target_ (conf/logger/*.yaml), got keys {sorted(logger_cfg)}")
+        raise ValueError(
+            f"logger: a logger config needs a _target_ (conf/logger/*.yaml), got keys {sorted(logger_cfg)}"
+        )
     target = str(logger_cfg["_target_"])
     modules, remedy = LOGGER_REQUIREMENTS.get(target.rsplit(".", 1)[-1], ((), ""))
     if modules and not any(importlib.util.find_spec(m) is not None for m in modules):
@@ -183,7 +193,11 @@ def _existing(path: str, fallback: Path) -> Path | None:
 
 
 def run_train(
-    cfg: DictConfig, run_dir: str | Path, *, datamodule: L.LightningDataModule | None = None, callbacks: Sequence[Callback] = ()
+    cfg: DictConfig,
+    run_dir: str | Path,
+    *,
+    datamodule: L.LightningDataModule | None = None,
+    callbacks: Sequence[Callback] = (),
 ) -> TrainOutcome:
     """Train PPP-Net as configured; then (``cfg.eval_after_fit``) evaluate the best checkpoint.
 
@@ -207,8 +221,15 @@ def run_train(
     data = data_record(cfg.data, [str(o["name"]) for o in objects]) if from_config else None
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # right before the init: the demo rebuilds it
     module = PPPLitModule(
-        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp, data=data,
-        teacher=cfg.get("teacher"), lr_factors=cfg.get("lr_factors"),
+        model=cfg.model,
+        objects=objects,
+        optim=cfg.optim,
+        scheduler=cfg.scheduler,
+        loss=cfg.loss,
+        pnp=cfg.pnp,
+        data=data,
+        teacher=cfg.get("teacher"),
+        lr_factors=cfg.get("lr_factors"),
     )
     trainer, checkpoint, last_checkpoint = make_trainer(cfg, run_dir, callbacks)
     if trainer.is_global_zero:
@@ -219,7 +240,12 @@ def run_train(
     last = _existing(last_checkpoint.best_model_path if last_checkpoint else "", run_dir / "checkpoints" / "last.ckpt")
     score = checkpoint.best_model_score if checkpoint else None
     outcome = TrainOutcome(
-        run_dir, best, last, None if score is None else float(score), trainer.global_step, dict(trainer.callback_metrics)
+        run_dir,
+        best,
+        last,
+        None if score is None else float(score),
+        trainer.global_step,
+        dict(trainer.callback_metrics),
     )
     ckpt = best or last
     metrics_csv = run_dir / "logs" / "metrics.csv"
@@ -234,7 +260,14 @@ def run_train(
             "checkpoint_selected_by": selection_note(cfg, ckpt == best, outcome.best_score),
         }
         outcome.eval = evaluate_net(
-            net, datamodule, cfg.eval, cfg.pnp, run_dir / "eval", objects=module.hparams["objects"], meta=meta, trained_on=data
+            net,
+            datamodule,
+            cfg.eval,
+            cfg.pnp,
+            run_dir / "eval",
+            objects=module.hparams["objects"],
+            meta=meta,
+            trained_on=data,
         )
     return outcome
 
@@ -318,7 +351,13 @@ def evaluate_net(
         "fingerprint": facts["fingerprint"],
         "fingerprint_vs_training": facts["fingerprint_vs_training"],
     }
-    info = {"split": split, "num_rois": result.num_rois, "primary": str(pnp_cfg["primary"]), **evaluated, **plain(dict(meta or {}))}
+    info = {
+        "split": split,
+        "num_rois": result.num_rois,
+        "primary": str(pnp_cfg["primary"]),
+        **evaluated,
+        **plain(dict(meta or {})),
+    }
     report, files = write_report(out_dir, result, info)
     return EvalOutcome(result, report, primary_score(report, str(pnp_cfg["primary"])), {**result.files, **files})
 
@@ -395,9 +434,20 @@ def run_eval(
     if datamodule is None:
         ensure_dataset(cfg.data)
         datamodule = build_datamodule(cfg.data, hp["model"]["in_size"], hp["model"]["out_size"], cfg.seed)
-    meta = {"checkpoint": str(cfg.ckpt), "global_step": int(ckpt.get("global_step", -1)), "epoch": int(ckpt.get("epoch", -1))}
+    meta = {
+        "checkpoint": str(cfg.ckpt),
+        "global_step": int(ckpt.get("global_step", -1)),
+        "epoch": int(ckpt.get("epoch", -1)),
+    }
     return evaluate_net(
-        net, datamodule, cfg.eval, cfg.pnp, run_dir, objects=hp.get("objects", []), meta=meta, device=cfg.device,
+        net,
+        datamodule,
+        cfg.eval,
+        cfg.pnp,
+        run_dir,
+        objects=hp.get("objects", []),
+        meta=meta,
+        device=cfg.device,
         trained_on=hp.get("data"),
     )
 

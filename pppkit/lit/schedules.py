@@ -86,7 +86,9 @@ def build_scheduler(cfg: Mapping[str, Any], optimizer: torch.optim.Optimizer, to
     return {"scheduler": target(optimizer, **kwargs), "interval": interval, "frequency": int(cfg.get("frequency", 1))}
 
 
-def cosine_factor(step: int, total_steps: int, warmup_steps: int = 0, flat_fraction: float = 0.0, min_factor: float = 0.0) -> float:
+def cosine_factor(
+    step: int, total_steps: int, warmup_steps: int = 0, flat_fraction: float = 0.0, min_factor: float = 0.0
+) -> float:
     """Learning-rate factor at ``step``: linear warm-up, flat, then cosine decay to ``min_factor``.
 
     Warm-up rises linearly from ``1 / (warmup_steps + 1)`` to 1 over ``warmup_steps``; the factor

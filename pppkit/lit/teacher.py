@@ -73,5 +73,7 @@ def teacher_maps(maps: GeometryMaps, batch: Mapping[str, Tensor], use: Tensor) -
         raise ValueError(f"use must be a ({B},) bool tensor, got {tuple(use.shape)} {use.dtype}")
     where = (batch["mask"] > 0.5) & use.to(maps.nocs.device).view(B, 1, 1, 1)
     nocs = torch.where(where, batch["nocs"].to(maps.nocs.dtype), maps.nocs)
-    normals = None if maps.normals is None else torch.where(where, batch["normals"].to(maps.normals.dtype), maps.normals)
+    normals = (
+        None if maps.normals is None else torch.where(where, batch["normals"].to(maps.normals.dtype), maps.normals)
+    )
     return GeometryMaps(maps.mask_logits, normals, nocs)

@@ -24,7 +24,9 @@ def _closest_by_rotation(R_pred: Tensor, R_gt: Tensor, sym_R: Tensor) -> Tensor:
     return (R_pred.unsqueeze(1) * (R_gt.unsqueeze(1) @ sym_R)).sum((-1, -2)).argmax(dim=1)
 
 
-def _closest_by_loss(R_pred: Tensor, R_gt: Tensor, points: Tensor, sym_R: Tensor, dt: Tensor | None, sym_t: Tensor | None) -> Tensor:
+def _closest_by_loss(
+    R_pred: Tensor, R_gt: Tensor, points: Tensor, sym_R: Tensor, dt: Tensor | None, sym_t: Tensor | None
+) -> Tensor:
     """Index (B,) of the symmetry minimising mean ‖R̂x + t̂ − (R(S_m x + s_m) + t)‖₁ (dt = t̂ − t, or None)."""
     # ‖D x + d‖₁ with D = R̂ − R S_m: one (P, 3) x (3, 3m) product per sample, chunked over M.
     B, P = points.shape[:2]

@@ -15,7 +15,6 @@ from pppkit._units import BOP_UNITS, metres_per_unit
 __all__ = ["pad_symmetries", "symmetry_transforms"]
 
 
-
 def _as_array(value: Any, shape: tuple[int, ...], name: str) -> Tensor:
     try:
         out = torch.as_tensor(value, dtype=torch.float64)
@@ -128,7 +127,9 @@ def pad_symmetries(transforms: Sequence[tuple[Tensor, Tensor]], num: int | None 
         raise ValueError("transforms: expected at least one (R, t) pair, got an empty sequence")
     for i, (R, t) in enumerate(transforms):
         if R.ndim != 3 or R.shape[1:] != (3, 3) or t.shape != (R.shape[0], 3):
-            raise ValueError(f"transforms[{i}]: expected R (M, 3, 3) and t (M, 3), got {tuple(R.shape)} and {tuple(t.shape)}")
+            raise ValueError(
+                f"transforms[{i}]: expected R (M, 3, 3) and t (M, 3), got {tuple(R.shape)} and {tuple(t.shape)}"
+            )
     size = max(R.shape[0] for R, _ in transforms)
     if num is None:
         num = size

@@ -42,7 +42,19 @@ def _quadratic_weights(A: Tensor, a: Tensor) -> Tensor:
     G = A.transpose(-1, -2) @ A
     h = (A.transpose(-1, -2) @ a.unsqueeze(-1))[..., 0]
     c = (a * a).sum(-1, keepdim=True)
-    return torch.cat([G[..., 0, 0:1], G[..., 1, 1:2], G[..., 2, 2:3], 2 * G[..., 0, 1:2], 2 * G[..., 0, 2:3], 2 * G[..., 1, 2:3], 2 * h, c], -1)
+    return torch.cat(
+        [
+            G[..., 0, 0:1],
+            G[..., 1, 1:2],
+            G[..., 2, 2:3],
+            2 * G[..., 0, 1:2],
+            2 * G[..., 0, 2:3],
+            2 * G[..., 1, 2:3],
+            2 * h,
+            c,
+        ],
+        -1,
+    )
 
 
 def _symmetries(R_gt: Tensor, sym_R: Tensor | None, sym_t: Tensor | None) -> tuple[Tensor, Tensor]:
@@ -167,7 +179,9 @@ def mspd(
         unsure &= rest <= max_error**2
     unsure = unsure.nonzero().squeeze(1)
     if unsure.numel():
-        best[unsure] = _proj_max_sq(points[unsure], uv_pred[unsure], ok_pred[unsure], KR[unsure], Kt[unsure]).amin(dim=1)
+        best[unsure] = _proj_max_sq(points[unsure], uv_pred[unsure], ok_pred[unsure], KR[unsure], Kt[unsure]).amin(
+            dim=1
+        )
     return best.sqrt()
 
 

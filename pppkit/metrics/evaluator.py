@@ -207,7 +207,13 @@ class PoseEvaluator(Metric):
         if method not in self.methods:
             raise ValueError(f"method: expected one of {self.methods}, got {method!r}")
         B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
-        for name, x in (("obj_id", obj_id), ("success", success), ("diameter", diameter), ("symmetric", symmetric), ("time_ms", time_ms)):
+        for name, x in (
+            ("obj_id", obj_id),
+            ("success", success),
+            ("diameter", diameter),
+            ("symmetric", symmetric),
+            ("time_ms", time_ms),
+        ):
             check_shape(x, name, (B,), optional=True)
         check_shape(K, "K", (B, 3, 3))
         check_shape(sym_R, "sym_R", (B, None, 3, 3), optional=True)
@@ -269,7 +275,9 @@ class PoseEvaluator(Metric):
         out["proj@5px"] = float(((proj < 5.0) & ok).to(torch.float64).mean())
         if self.bop_errors:
             mssd_th = diam[:, None] * torch.tensor(MSSD_THRESHOLDS, dtype=torch.float64, device=rows.device)
-            mspd_th = torch.tensor(MSPD_THRESHOLDS, dtype=torch.float64, device=rows.device) * (self.image_width / 640.0)
+            mspd_th = torch.tensor(MSPD_THRESHOLDS, dtype=torch.float64, device=rows.device) * (
+                self.image_width / 640.0
+            )
             out["ar_mssd"] = average_recall(rows[:, _C["mssd"]], mssd_th, ok)
             out["ar_mspd"] = average_recall(rows[:, _C["mspd"]], mspd_th, ok)
         out["time_ms"] = _mean(rows[:, _C["time_ms"]][~rows[:, _C["time_ms"]].isnan()])
@@ -321,7 +329,11 @@ class PoseEvaluator(Metric):
             "objects": {self._object_name(o): {"obj_id": o, **clean(v)} for o, v in res["normals"]["objects"].items()},
             "all": clean(res["normals"]["all"]),
         }
-        out["settings"] = {"thresholds": list(self.thresholds), "image_width": self.image_width, "units": "rates in [0, 1], re deg, te m, proj px, time ms"}
+        out["settings"] = {
+            "thresholds": list(self.thresholds),
+            "image_width": self.image_width,
+            "units": "rates in [0, 1], re deg, te m, proj px, time ms",
+        }
         return out
 
 

@@ -39,7 +39,9 @@ def normal_angles(pred: Tensor, gt: Tensor, mask: Tensor, threshold: float = 0.5
         if not isinstance(x, Tensor):
             raise TypeError(f"{name}: expected a Tensor, got {type(x).__name__}")
         if x.ndim != 4 or x.shape[1] != c or x.shape[0] != pred.shape[0] or x.shape[2:] != pred.shape[2:]:
-            raise ValueError(f"{name}: expected shape ({pred.shape[0]}, {c}, {pred.shape[2]}, {pred.shape[3]}), got {tuple(x.shape)}")
+            raise ValueError(
+                f"{name}: expected shape ({pred.shape[0]}, {c}, {pred.shape[2]}, {pred.shape[3]}), got {tuple(x.shape)}"
+            )
     cos = (F.normalize(pred, dim=1, eps=1e-12) * F.normalize(gt, dim=1, eps=1e-12)).sum(1)  # (B, H, W)
     return torch.rad2deg(torch.acos(cos.clamp(-1.0, 1.0)))[mask[:, 0] > threshold]
 

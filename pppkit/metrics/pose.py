@@ -130,7 +130,9 @@ def add_s(
     gt = _transform(R_gt, None, points)
     if method == "auto":
         grad = torch.is_grad_enabled() and (pred.requires_grad or gt.requires_grad)
-        method = "kdtree" if points.device.type == "cpu" and not grad and points.shape[1] >= KDTREE_MIN_POINTS else "torch"
+        method = (
+            "kdtree" if points.device.type == "cpu" and not grad and points.shape[1] >= KDTREE_MIN_POINTS else "torch"
+        )
     if method == "kdtree":
         return _nn_kdtree(gt, pred).mean(-1)
     return _nn_torch(gt, pred, chunk_elements).mean(-1)
@@ -221,7 +223,9 @@ def rotation_error(R_pred: Tensor, R_gt: Tensor, *, sym_R: Tensor | None = None)
     cos = ((trace - 1.0) / 2.0).amax(dim=1)
     # acos has an infinite slope at ±1: there the (clipped) value is used without gradient.
     inside = cos.abs() < 1.0
-    angle = torch.where(inside, torch.acos(torch.where(inside, cos, torch.zeros_like(cos))), torch.acos(cos.clamp(-1.0, 1.0)).detach())
+    angle = torch.where(
+        inside, torch.acos(torch.where(inside, cos, torch.zeros_like(cos))), torch.acos(cos.clamp(-1.0, 1.0)).detach()
+    )
     return torch.rad2deg(angle)
 
 

@@ -41,7 +41,9 @@ class SkipDecoder(nn.Module):
         torch.Size([1, 8, 16, 16])
     """
 
-    def __init__(self, encoder_channels: Sequence[Sequence[int]], in_size: int, out_size: int, width: int = 256) -> None:
+    def __init__(
+        self, encoder_channels: Sequence[Sequence[int]], in_size: int, out_size: int, width: int = 256
+    ) -> None:
         super().__init__()
         if not encoder_channels:
             raise ValueError("encoder_channels must list at least one encoder")

@@ -147,7 +147,9 @@ class ResNetEncoder(nn.Module):
         return [stem, f1, f2, f3, f4]
 
 
-def adapt_input_conv(state_dict: dict[str, Tensor], in_channels: int, key: str = "conv1.weight") -> OrderedDict[str, Tensor]:
+def adapt_input_conv(
+    state_dict: dict[str, Tensor], in_channels: int, key: str = "conv1.weight"
+) -> OrderedDict[str, Tensor]:
     """Adapt a checkpoint's first convolution to another input channel count.
 
     The RGB filters are averaged over their input channels and repeated ``in_channels`` times,
@@ -191,7 +193,9 @@ def _blocks_per_stage(state_dict: Mapping[str, Tensor]) -> tuple[int, ...]:
     return tuple(counts)
 
 
-def load_pretrained_encoder(encoder: ResNetEncoder, state_dict: Mapping[str, Tensor], source: str = "state_dict") -> None:
+def load_pretrained_encoder(
+    encoder: ResNetEncoder, state_dict: Mapping[str, Tensor], source: str = "state_dict"
+) -> None:
     """Load a torchvision ResNet-18/34 ``state_dict`` into ``encoder`` (in place), all keys checked.
 
     The first convolution is adapted to the encoder's input channels with :func:`adapt_input_conv`
@@ -219,13 +223,19 @@ def load_pretrained_encoder(encoder: ResNetEncoder, state_dict: Mapping[str, Ten
     blocks = _blocks_per_stage(state_dict)
     depth = next((d for d, layers in RESNET_LAYERS.items() if layers == blocks), None)
     if depth is not None and depth != encoder.depth:
-        raise ValueError(f"{source}: holds a ResNet-{depth}, the encoder is a ResNet-{encoder.depth} (set model.encoder_depth={depth})")
+        raise ValueError(
+            f"{source}: holds a ResNet-{depth}, the encoder is a ResNet-{encoder.depth} (set model.encoder_depth={depth})"
+        )
     own = encoder.state_dict()
     weights = {k: v for k, v in state_dict.items() if not k.startswith("fc.")}
     missing = sorted(set(own) - set(weights))
     unexpected = sorted(set(weights) - set(own))
     if missing or unexpected:
-        hint = " (a prefixed or wrapped checkpoint? save torchvision's model.state_dict())" if missing and unexpected else ""
+        hint = (
+            " (a prefixed or wrapped checkpoint? save torchvision's model.state_dict())"
+            if missing and unexpected
+            else ""
+        )
         raise ValueError(
             f"{source}: not a torchvision ResNet-{encoder.depth} state_dict: {len(missing)} missing keys {missing[:4]}, "
             f"{len(unexpected)} unexpected keys {unexpected[:4]}{hint}"
@@ -256,5 +266,7 @@ def read_encoder_weights(path: str | Path) -> dict[str, Tensor]:
         raise FileNotFoundError(f"encoder_weights: no file {path}")
     loaded = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(loaded, Mapping) or not all(isinstance(v, Tensor) for v in loaded.values()):
-        raise ValueError(f"encoder_weights: {path} does not hold a state_dict (name -> tensor); save model.state_dict()")
+        raise ValueError(
+            f"encoder_weights: {path} does not hold a state_dict (name -> tensor); save model.state_dict()"
+        )
     return dict(loaded)

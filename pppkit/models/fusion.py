@@ -129,7 +129,9 @@ class PolarFusion(ModalityFusion):
         torch.Size([2, 8, 16, 16])
     """
 
-    def __init__(self, image_channels: int = 3, polar_channels: int = 1, branch_channels: int = 16, out_channels: int = 16) -> None:
+    def __init__(
+        self, image_channels: int = 3, polar_channels: int = 1, branch_channels: int = 16, out_channels: int = 16
+    ) -> None:
         groups = [(image_channels, 4), (2 * polar_channels, 1), (polar_channels, 1)]
         super().__init__(groups, branch_channels, out_channels)
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import torch
@@ -17,7 +17,16 @@ from pppkit.models.fusion import PolarFusion, PriorFusion, encode_aolp
 from pppkit.pnp import PatchPnP, PatchPnPOutput
 from pppkit.polar import PolarPriors, PolarPriorsResult, view_directions
 
-__all__ = ["FUSIONS", "MASK_ATTENTIONS", "VARIANTS", "PPPNet", "PPPNetOutput", "VariantSpec", "cpu_has_native_bf16", "scale_gradient"]
+__all__ = [
+    "FUSIONS",
+    "MASK_ATTENTIONS",
+    "VARIANTS",
+    "PPPNet",
+    "PPPNetOutput",
+    "VariantSpec",
+    "cpu_has_native_bf16",
+    "scale_gradient",
+]
 
 
 @dataclass(frozen=True)
@@ -213,7 +222,9 @@ class PPPNet(nn.Module):
         if mask_attention not in MASK_ATTENTIONS:
             raise ValueError(f"mask_attention must be one of {MASK_ATTENTIONS}, got {mask_attention!r}")
         if image_channels < 1 or coord_channels < 0:
-            raise ValueError(f"need image_channels >= 1 and coord_channels >= 0, got {image_channels}, {coord_channels}")
+            raise ValueError(
+                f"need image_channels >= 1 and coord_channels >= 0, got {image_channels}, {coord_channels}"
+            )
         spec = VARIANTS[variant]
         self.variant, self.fusion, self.spec = variant, fusion, spec
         self.in_size, self.out_size = in_size, out_size
@@ -264,7 +275,9 @@ class PPPNet(nn.Module):
 
     # -- stages (public so that the benchmark and custom models can time or reuse each one) --
 
-    def compute_priors(self, quad: Tensor, eta: Tensor | float, K_roi: Tensor | None = None) -> PolarPriorsResult | None:
+    def compute_priors(
+        self, quad: Tensor, eta: Tensor | float, K_roi: Tensor | None = None
+    ) -> PolarPriorsResult | None:
         """Physical priors of the quadruplet ROI (None for the ``"rgb"`` variant).
 
         Runs outside any autocast region: the Fresnel inversion needs full precision.

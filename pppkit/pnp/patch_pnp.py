@@ -9,8 +9,8 @@ from typing import NamedTuple
 import torch
 from torch import Tensor, nn
 
-from pppkit.geometry import allocentric_to_egocentric, rot6d_to_matrix, site_decode
 from pppkit._checks import check_batch, check_positive_int, check_shape
+from pppkit.geometry import allocentric_to_egocentric, rot6d_to_matrix, site_decode
 
 __all__ = ["PATCH_COORDINATES", "PatchPnP", "PatchPnPOutput"]
 

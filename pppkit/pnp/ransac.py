@@ -10,8 +10,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from pppkit.geometry import roi_pixel_grid
 from pppkit._checks import check_batch, check_floating, check_shape
+from pppkit.geometry import roi_pixel_grid
 from pppkit.pnp.result import PoseResult
 
 __all__ = ["ransac_pnp", "dense_ransac_pnp", "PNP_METHODS", "USAC_METHODS"]

@@ -12,9 +12,8 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor
 
-from ._math import as_eta, safe_div, safe_sqrt
+from ._math import as_eta, safe_div, safe_sqrt, tracks_grad
 from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc
-from ._math import tracks_grad
 from .normals import _check_dirs, _rotate_components
 from .stokes import DEFAULT_ANGLES, intensities_from_stokes
 

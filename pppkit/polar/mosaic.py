@@ -16,7 +16,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 __all__ = ["ALIGNS", "PATTERNS", "demosaic", "mosaic", "sensor_counts"]
@@ -128,8 +127,12 @@ def _sample_word(raw: Tensor, bits: int | None, align: str) -> tuple[Tensor, int
         raise ValueError(f"bits must be an int in [1, {word}] for {raw.dtype} raw (a {word}-bit word), got {bits!r}")
     limit = 2**bits - 1 if align == "low" else 2**word - 1
     if lo < 0 or hi > limit:
-        hint = " (are the bits in the high part of the word? align='high')" if align == "low" and hi <= 2**word - 1 else ""
-        raise ValueError(f"raw values must lie in [0, {limit}] for bits={bits}, align={align!r}; got [{lo}, {hi}]{hint}")
+        hint = (
+            " (are the bits in the high part of the word? align='high')" if align == "low" and hi <= 2**word - 1 else ""
+        )
+        raise ValueError(
+            f"raw values must lie in [0, {limit}] for bits={bits}, align={align!r}; got [{lo}, {hi}]{hint}"
+        )
     return words, (word - bits if align == "high" else 0)
 
 
@@ -202,7 +205,9 @@ def demosaic(raw: Tensor, pattern: str, *, bits: int | None = None, align: str =
     if raw.is_complex() or raw.dtype == torch.bool:
         raise TypeError(f"raw must be real-valued, got {raw.dtype}")
     if raw.is_floating_point() and (bits is not None or align != "low"):
-        raise TypeError(f"bits and align describe integer raw frames, got {raw.dtype} raw with bits={bits!r}, align={align!r}")
+        raise TypeError(
+            f"bits and align describe integer raw frames, got {raw.dtype} raw with bits={bits!r}, align={align!r}"
+        )
     _check_size(*raw.shape[-2:], pattern, "raw")
     if pattern == "mono":
         values = raw if raw.is_floating_point() else sensor_counts(raw, bits, align)
@@ -225,7 +230,9 @@ def _bayer_per_angle(raw: Tensor, bits: int | None, align: str) -> Tensor:
     else:
         hi = int(words.max()) if words.numel() else 0
         if hi > 65535:
-            raise ValueError(f"'rgb' raw values must lie in [0, 65535] (OpenCV Bayer is 16-bit at most), got a maximum of {hi}")
+            raise ValueError(
+                f"'rgb' raw values must lie in [0, 65535] (OpenCV Bayer is 16-bit at most), got a maximum of {hi}"
+            )
         frame = words.cpu().numpy().astype(np.uint16)
     b, h, w = frame.shape
     out = np.zeros((b, 4, h // 2, w // 2, 3), dtype=np.float32)

@@ -169,7 +169,9 @@ class PolarPriors(nn.Module):
             return PolarPriorsResult(*kernel(*args))
         return self._run_compiled(kernel, args, needs_grad)
 
-    def _run_compiled(self, kernel: Callable[..., tuple[Tensor, ...]], args: tuple, needs_grad: bool) -> PolarPriorsResult:
+    def _run_compiled(
+        self, kernel: Callable[..., tuple[Tensor, ...]], args: tuple, needs_grad: bool
+    ) -> PolarPriorsResult:
         """The compiled kernel, falling back to eager (for good) when compilation fails.
 
         Kept out of :meth:`forward`, whose eager path then has no try-block (TorchScript has none).

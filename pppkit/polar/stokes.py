@@ -77,9 +77,7 @@ def _design(key: tuple[float, ...]) -> tuple[Tensor, Tensor]:
     design = 0.5 * torch.stack([torch.ones_like(a), torch.cos(2 * a), torch.sin(2 * a)], dim=1)
     sv = torch.linalg.svdvals(design)
     if sv[-1] < 1e-6 * sv[0]:
-        raise ValueError(
-            f"angles {key} are degenerate: need at least 3 distinct polariser angles modulo π"
-        )
+        raise ValueError(f"angles {key} are degenerate: need at least 3 distinct polariser angles modulo π")
     return design, torch.linalg.pinv(design)
 
 

@@ -37,9 +37,7 @@ class Visibility:
     visib: np.ndarray
 
 
-def _cast_into_image(
-    body: Body, camera: Camera, rays: np.ndarray
-) -> tuple[RayHits, np.ndarray]:
+def _cast_into_image(body: Body, camera: Camera, rays: np.ndarray) -> tuple[RayHits, np.ndarray]:
     """Cast the pixel rays inside the body's pixel rectangle; return hits and their flat pixel ids."""
     u0, v0, u1, v1 = body.pixel_rect(camera)
     if u1 <= u0 or v1 <= v0:

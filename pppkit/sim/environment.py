@@ -81,11 +81,7 @@ class Environment:
     def __post_init__(self) -> None:
         up = np.asarray(self.up, dtype=np.float64)
         self.up = up / np.linalg.norm(up)
-        helper = (
-            np.array([1.0, 0.0, 0.0])
-            if abs(self.up[0]) < 0.9
-            else np.array([0.0, 0.0, 1.0])
-        )
+        helper = np.array([1.0, 0.0, 0.0]) if abs(self.up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
         e1 = np.cross(self.up, helper)
         self._e1 = e1 / np.linalg.norm(e1)
         self._e2 = np.cross(self.up, self._e1)
@@ -118,9 +114,7 @@ class Environment:
             h = self.radiance.shape[0]
             sigma = max(key / (math.pi / h), 0.3)
             pad = math.ceil(3 * sigma) + 1
-            padded = np.concatenate(
-                [self.radiance[:, -pad:], self.radiance, self.radiance[:, :pad]], axis=1
-            )
+            padded = np.concatenate([self.radiance[:, -pad:], self.radiance, self.radiance[:, :pad]], axis=1)
             out = cv2.GaussianBlur(
                 padded,
                 (0, 0),
@@ -139,16 +133,12 @@ class Environment:
             d = self.texel_directions().reshape(-1, 3)
             theta = (np.arange(h) + 0.5) / h * math.pi
             d_omega = (2 * math.pi / w) * (math.pi / h) * np.repeat(np.sin(theta), w)
-            self._sh = _sh_basis(d).T @ (
-                self.radiance.reshape(-1, 3) * d_omega[:, None]
-            )
+            self._sh = _sh_basis(d).T @ (self.radiance.reshape(-1, 3) * d_omega[:, None])
         return self._sh
 
     def irradiance(self, normals: np.ndarray) -> np.ndarray:
         """Irradiance ``E(n)`` on surfaces with unit ``normals (N, 3)`` -> ``(N, 3)`` (no shadowing)."""
-        return np.maximum(_sh_basis(normals) @ (self.sh * _SH_A[:, None]), 0.0).astype(
-            np.float32
-        )
+        return np.maximum(_sh_basis(normals) @ (self.sh * _SH_A[:, None]), 0.0).astype(np.float32)
 
 
 def smooth_noise(
@@ -203,9 +193,7 @@ def sample_environment(
     )
     s = 0.5 + 0.5 * np.tanh(3.0 * elev)[..., None]
     radiance = ground * (1 - s) + sky * s
-    radiance = radiance * (
-        0.55 + 0.9 * smooth_noise(rng, size, (6, 12), 3)
-    )  # textured room / clouds
+    radiance = radiance * (0.55 + 0.9 * smooth_noise(rng, size, (6, 12), 3))  # textured room / clouds
     for _ in range(int(rng.integers(num_panels[0], num_panels[1] + 1))):
         c = rng.normal(size=3)
         c += env.up * abs(rng.normal(1.0, 0.5))  # panels mostly above the horizon
@@ -222,13 +210,7 @@ def sample_environment(
             * np.clip((half[1] - np.abs(y)) / soft[1] + 0.5, 0, 1)
             * (d @ c > 0)
         )
-        radiance = (
-            radiance
-            + inside[..., None]
-            * _color_temperature(rng)
-            * rng.uniform(*panel_gain)
-            * 0.3
-        )
+        radiance = radiance + inside[..., None] * _color_temperature(rng) * rng.uniform(*panel_gain) * 0.3
     env.radiance = radiance.astype(np.float32)
     return env
 
@@ -266,9 +248,7 @@ class ProceduralTexture:
                 ((g + 2 * pad) * f, (g + 2 * pad) * f),
                 interpolation=cv2.INTER_CUBIC,
             )
-            img = np.ascontiguousarray(
-                np.clip(up[pad * f : (pad + g) * f, pad * f : (pad + g) * f], 0.0, 1.0)
-            )
+            img = np.ascontiguousarray(np.clip(up[pad * f : (pad + g) * f, pad * f : (pad + g) * f], 0.0, 1.0))
             self._image = img
         return img
 
@@ -277,9 +257,7 @@ class ProceduralTexture:
         g = self.lattice.shape[0]
         if p.shape[-1] == 2:
             # 2D (background planes, full images): bilinear lookup in a pre-smoothed image (cv2.remap)
-            coords = (p * np.float32(2.0 * self._UPSAMPLE / self.scale)).astype(
-                np.float32
-            )
+            coords = (p * np.float32(2.0 * self._UPSAMPLE / self.scale)).astype(np.float32)
             grid = coords if coords.ndim == 3 else None
             if grid is None:  # (N, 2): pad into rows of a 2D map
                 n, width = len(coords), 1024
@@ -337,24 +315,14 @@ class ProceduralTexture:
         p = np.asarray(points, dtype=np.float32)
         if self.kind == "stripes":
             m = 0.5 + 0.5 * np.sign(
-                np.sin(
-                    p
-                    @ (
-                        self.direction[: p.shape[-1]] * (2 * math.pi / self.scale)
-                    ).astype(np.float32)
-                )
+                np.sin(p @ (self.direction[: p.shape[-1]] * (2 * math.pi / self.scale)).astype(np.float32))
             )
         elif self.kind == "checker":
-            m = (
-                np.floor(p * np.float32(1.0 / self.scale)).astype(np.int32).sum(axis=-1)
-                % 2
-            ).astype(np.float32)
+            m = (np.floor(p * np.float32(1.0 / self.scale)).astype(np.int32).sum(axis=-1) % 2).astype(np.float32)
         elif self.kind == "label":
             m = self._label(p)
         elif self.kind == "wood":
-            along = p @ (
-                self.direction[: p.shape[-1]] * (8 * math.pi / self.scale)
-            ).astype(np.float32)
+            along = p @ (self.direction[: p.shape[-1]] * (8 * math.pi / self.scale)).astype(np.float32)
             m = 0.5 + 0.5 * np.sin(along + 6 * self._noise(p))
         else:
             m = self._noise(p)

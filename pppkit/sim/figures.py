@@ -55,16 +55,12 @@ def frame_panels(frame: Frame, size: int = 128) -> np.ndarray:
     for k in range(4):
         img = np.clip(frame.quad[k].transpose(1, 2, 0) * gain, 0, 1) ** (1 / 2.2)
         tiles.append(img)
-    hsv = np.stack(
-        [phi / np.pi * 179.0, np.full_like(phi, 255.0), np.full_like(phi, 255.0)], -1
-    ).astype(np.uint8)
+    hsv = np.stack([phi / np.pi * 179.0, np.full_like(phi, 255.0), np.full_like(phi, 255.0)], -1).astype(np.uint8)
     tiles.append(cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB) / 255.0)
     rho8 = (np.clip(rho / 0.5, 0, 1) * 255).astype(np.uint8)
     tiles.append(cv2.applyColorMap(rho8, cv2.COLORMAP_VIRIDIS)[..., ::-1] / 255.0)
     m = frame.mask_visib[..., None]
-    tiles.append(
-        (frame.normals.transpose(1, 2, 0) * np.array([1, -1, -1]) + 1) / 2 * m
-    )  # OpenGL-style colours
+    tiles.append((frame.normals.transpose(1, 2, 0) * np.array([1, -1, -1]) + 1) / 2 * m)  # OpenGL-style colours
     tiles.append(frame.nocs.transpose(1, 2, 0) * m)
     out = [
         cv2.resize(
@@ -99,8 +95,7 @@ def save_material_figures(
         paths.append(path)
     frame = render_frame("bottle", seed=seed, camera=camera)
     full = np.clip(
-        frame.quad.mean(0).transpose(1, 2, 0)
-        / max(float(np.percentile(frame.quad, 99.5)), 1e-6),
+        frame.quad.mean(0).transpose(1, 2, 0) / max(float(np.percentile(frame.quad, 99.5)), 1e-6),
         0,
         1,
     )
@@ -116,9 +111,7 @@ def save_material_figures(
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description="Write the simulator's example figures."
-    )
+    parser = argparse.ArgumentParser(description="Write the simulator's example figures.")
     parser.add_argument("out_dir", nargs="?", default="docs/images")
     parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--size", type=int, default=128)

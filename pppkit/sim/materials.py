@@ -54,17 +54,9 @@ class Material:
         if len(self.albedo) != 3 or not all(0.0 <= a <= 1.0 for a in self.albedo):
             raise ValueError(f"albedo must be 3 values in [0, 1], got {self.albedo}")
         if self.texture not in (None, "stripes", "checker", "noise", "label"):
-            raise ValueError(
-                f"texture must be None, 'stripes', 'checker', 'noise' or 'label', got {self.texture!r}"
-            )
-        if (
-            self.kind != "metal"
-            and self.ior is not None
-            and complex(self.ior).imag != 0
-        ):
-            raise ValueError(
-                f"a complex ior is only meaningful for kind='metal', got {self.ior} for {self.kind!r}"
-            )
+            raise ValueError(f"texture must be None, 'stripes', 'checker', 'noise' or 'label', got {self.texture!r}")
+        if self.kind != "metal" and self.ior is not None and complex(self.ior).imag != 0:
+            raise ValueError(f"a complex ior is only meaningful for kind='metal', got {self.ior} for {self.kind!r}")
 
     @property
     def render_ior(self) -> complex:

@@ -11,9 +11,7 @@ import trimesh
 __all__ = ["arc_tube", "bend", "corner_normals", "densify", "extrude_convex", "revolve", "sample_surface"]
 
 
-def corner_normals(
-    mesh: trimesh.Trimesh, crease_angle: float = math.radians(30.0)
-) -> np.ndarray:
+def corner_normals(mesh: trimesh.Trimesh, crease_angle: float = math.radians(30.0)) -> np.ndarray:
     """Per-corner vertex normals that stay smooth across gentle edges and sharp across creases.
 
     Each corner's normal is the area-weighted mean of the normals of the faces sharing its vertex
@@ -44,13 +42,9 @@ def corner_normals(
     ends = np.searchsorted(sorted_v, np.arange(len(mesh.vertices)), side="right")
     degree = (ends - starts)[corner_vertex]
     pair_corner = np.repeat(np.arange(3 * num_f), degree)
-    offsets = np.arange(len(pair_corner)) - np.repeat(
-        np.cumsum(degree) - degree, degree
-    )
+    offsets = np.arange(len(pair_corner)) - np.repeat(np.cumsum(degree) - degree, degree)
     pair_face = corner_face[order[starts[corner_vertex[pair_corner]] + offsets]]
-    keep = np.einsum(
-        "ij,ij->i", fn[corner_face[pair_corner]], fn[pair_face]
-    ) >= math.cos(crease_angle)
+    keep = np.einsum("ij,ij->i", fn[corner_face[pair_corner]], fn[pair_face]) >= math.cos(crease_angle)
     acc = np.zeros((3 * num_f, 3))
     np.add.at(acc, pair_corner[keep], fn[pair_face[keep]] * area[pair_face[keep], None])
     norm = np.linalg.norm(acc, axis=1, keepdims=True)
@@ -66,47 +60,32 @@ def sample_surface(mesh: trimesh.Trimesh, num: int, seed: int) -> np.ndarray:
     r1, r2 = rng.random(num), rng.random(num)
     s = np.sqrt(r1)
     tri = mesh.triangles[face]
-    return (
-        tri[:, 0] * (1 - s)[:, None]
-        + tri[:, 1] * (s * (1 - r2))[:, None]
-        + tri[:, 2] * (s * r2)[:, None]
-    ).astype(np.float32)
+    return (tri[:, 0] * (1 - s)[:, None] + tri[:, 1] * (s * (1 - r2))[:, None] + tri[:, 2] * (s * r2)[:, None]).astype(
+        np.float32
+    )
 
 
 def revolve(profile: list[tuple[float, float]], sections: int = 72) -> trimesh.Trimesh:
     """Surface of revolution about +z of a (radius, height) profile from axis to axis."""
-    mesh = trimesh.creation.revolve(
-        np.asarray(profile, dtype=np.float64), sections=sections
-    )
+    mesh = trimesh.creation.revolve(np.asarray(profile, dtype=np.float64), sections=sections)
     if mesh.volume < 0:
         mesh.invert()
     return mesh
 
 
-def densify(
-    profile: list[tuple[float, float]], step: float
-) -> list[tuple[float, float]]:
+def densify(profile: list[tuple[float, float]], step: float) -> list[tuple[float, float]]:
     """Insert points so that profile segments are at most ``step`` long (smooth shading)."""
     out = [profile[0]]
     for a, b in itertools.pairwise(profile):
         n = max(1, math.ceil(math.dist(a, b) / step))
-        out.extend(
-            (a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
-            for k in range(1, n + 1)
-        )
+        out.extend((a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n) for k in range(1, n + 1))
     return out
 
 
-def arc_tube(
-    major: float, minor: float, start: float, stop: float, sections: int = 40
-) -> trimesh.Trimesh:
+def arc_tube(major: float, minor: float, start: float, stop: float, sections: int = 40) -> trimesh.Trimesh:
     """Part of a torus in the xz-plane (a handle), angles from +x toward +z."""
-    torus = trimesh.creation.torus(
-        major, minor, major_sections=sections * 2, minor_sections=24
-    )
-    torus.apply_transform(
-        trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0])
-    )
+    torus = trimesh.creation.torus(major, minor, major_sections=sections * 2, minor_sections=24)
+    torus.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [1, 0, 0]))
     centers = torus.triangles_center
     ang = np.arctan2(centers[:, 2], centers[:, 0])
     keep = (ang >= start) & (ang <= stop)

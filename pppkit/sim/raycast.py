@@ -113,16 +113,8 @@ class Body:
         r = self.radius * 1.05 + 1e-4
         if z - r <= 1e-3:
             return 0, 0, camera.width, camera.height
-        us = [
-            camera.cx + camera.fx * (x + sx * r) / (z + sz * r)
-            for sx in (-1, 1)
-            for sz in (-1, 1)
-        ]
-        vs = [
-            camera.cy + camera.fy * (y + sy * r) / (z + sz * r)
-            for sy in (-1, 1)
-            for sz in (-1, 1)
-        ]
+        us = [camera.cx + camera.fx * (x + sx * r) / (z + sz * r) for sx in (-1, 1) for sz in (-1, 1)]
+        vs = [camera.cy + camera.fy * (y + sy * r) / (z + sz * r) for sy in (-1, 1) for sz in (-1, 1)]
         u0, u1 = max(0, math.floor(min(us))), min(camera.width, math.ceil(max(us)) + 1)
         v0, v1 = max(0, math.floor(min(vs))), min(camera.height, math.ceil(max(vs)) + 1)
         return u0, v0, max(u0, u1), max(v0, v1)
@@ -157,15 +149,11 @@ class RayHits:
 
 
 def _to_camera_normals(body: Body, n_model: np.ndarray) -> np.ndarray:
-    n = (
-        n_model / body.scale
-    ) @ body.R.T  # normals transform with the inverse transpose
+    n = (n_model / body.scale) @ body.R.T  # normals transform with the inverse transpose
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
 
 
-def cast_rays(
-    body: Body, origins: np.ndarray, directions: np.ndarray, min_dist: float = 0.0
-) -> RayHits:
+def cast_rays(body: Body, origins: np.ndarray, directions: np.ndarray, min_dist: float = 0.0) -> RayHits:
     """First intersections of camera-frame rays with a body.
 
     Args:
@@ -185,11 +173,7 @@ def cast_rays(
     """
     origins = np.asarray(origins, dtype=np.float64)
     directions = np.asarray(directions, dtype=np.float64)
-    if (
-        directions.ndim != 2
-        or directions.shape[1] != 3
-        or origins.shape not in ((3,), directions.shape)
-    ):
+    if directions.ndim != 2 or directions.shape[1] != 3 or origins.shape not in ((3,), directions.shape):
         raise ValueError(
             f"directions must be (N, 3) and origins (N, 3) or (3,), got {directions.shape} and {origins.shape}"
         )

@@ -85,29 +85,20 @@ class SceneConfig:
         if isinstance(config, cls):
             return config
         if not isinstance(config, Mapping):
-            raise TypeError(
-                f"config must be a SceneConfig, a mapping or None, got {type(config).__name__}"
-            )
+            raise TypeError(f"config must be a SceneConfig, a mapping or None, got {type(config).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(config) - known)
         if unknown:
-            raise ValueError(
-                f"unknown SceneConfig keys {unknown}; known: {sorted(known)}"
-            )
+            raise ValueError(f"unknown SceneConfig keys {unknown}; known: {sorted(known)}")
         # sequences (lists, Hydra ListConfig) -> tuples so the config stays hashable and frozen
-        cfg = {
-            k: v if isinstance(v, (str, int, float, bool)) or v is None else tuple(v)
-            for k, v in config.items()
-        }
+        cfg = {k: v if isinstance(v, (str, int, float, bool)) or v is None else tuple(v) for k, v in config.items()}
         return cls(**cfg)
 
     def __post_init__(self) -> None:
         if self.bits not in (0, 8, 16):
             raise ValueError(f"bits must be 0, 8 or 16, got {self.bits}")
         if not 0 < self.distance[0] <= self.distance[1]:
-            raise ValueError(
-                f"distance must be an increasing positive range, got {self.distance}"
-            )
+            raise ValueError(f"distance must be an increasing positive range, got {self.distance}")
         if self.rotation not in ("uniform", "upright"):
             raise ValueError(f"rotation must be 'uniform' or 'upright', got {self.rotation!r}")
         if not -math.pi / 2 <= self.elevation[0] <= self.elevation[1] <= math.pi / 2:
@@ -148,9 +139,7 @@ def _primitive(kind: str) -> tuple[trimesh.Trimesh, MeshIntersector]:
         mesh = {
             "box": lambda: trimesh.creation.box((1.0, 1.0, 1.0)),
             "sphere": lambda: trimesh.creation.icosphere(3, radius=0.5),
-            "cylinder": lambda: trimesh.creation.cylinder(
-                radius=0.5, height=1.0, sections=40
-            ),
+            "cylinder": lambda: trimesh.creation.cylinder(radius=0.5, height=1.0, sections=40),
         }[kind]()
         _PRIMITIVES[kind] = (mesh, MeshIntersector(mesh))
     return _PRIMITIVES[kind]

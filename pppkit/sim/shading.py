@@ -57,9 +57,7 @@ def fresnel_reflectance(cos_i: np.ndarray, ior: complex) -> np.ndarray:
     return 0.5 * (rs + rp)
 
 
-def _refract(
-    d: np.ndarray, n: np.ndarray, ratio: float
-) -> tuple[np.ndarray, np.ndarray]:
+def _refract(d: np.ndarray, n: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """Refract unit ``d`` at unit ``n`` (facing against ``d``) with ``ratio = n1 / n2``; returns (dir, tir)."""
     c = -np.einsum("ij,ij->i", d, n)
     k = 1.0 - ratio * ratio * (1.0 - c * c)
@@ -115,9 +113,7 @@ def _plane_radiance_image(scene: Scene, points: np.ndarray) -> np.ndarray:
     return out
 
 
-def _trace_far(
-    scene: Scene, origins: np.ndarray, dirs: np.ndarray, roughness: float
-) -> np.ndarray:
+def _trace_far(scene: Scene, origins: np.ndarray, dirs: np.ndarray, roughness: float) -> np.ndarray:
     """Radiance arriving along secondary rays: the background plane if hit, else the environment."""
     out = scene.env.lookup(dirs, roughness)
     nd = dirs @ scene.plane_normal
@@ -156,11 +152,7 @@ def _shade_dielectric(
     cos_v, albedo = _view_cos_and_albedo(material, texture, points_model, normals, d)
     F = fresnel_reflectance(cos_v, material.render_ior.real)[:, None].astype(np.float32)
     diffuse = (1.0 - F) * albedo * scene.env.irradiance(normals) / math.pi
-    specular = (
-        material.specular
-        * F
-        * _trace_far(scene, points, _reflect(d, normals), material.roughness)
-    )
+    specular = material.specular * F * _trace_far(scene, points, _reflect(d, normals), material.roughness)
     return diffuse.astype(np.float32), specular.astype(np.float32)
 
 
@@ -175,9 +167,7 @@ def _shade_metal(
 ) -> np.ndarray:
     cos_v, tint = _view_cos_and_albedo(material, texture, points_model, normals, d)
     R = fresnel_reflectance(cos_v, material.render_ior)[:, None].astype(np.float32)
-    return (
-        tint * R * _trace_far(scene, points, _reflect(d, normals), material.roughness)
-    ).astype(np.float32)
+    return (tint * R * _trace_far(scene, points, _reflect(d, normals), material.roughness)).astype(np.float32)
 
 
 def _shade_transparent(
@@ -215,9 +205,7 @@ def _shade_transparent(
         idx = active[hits.ray]
         path = hits.dist
         was_inside = inside[idx]
-        absorb[idx[was_inside]] *= transmit_per_cm[None] ** (
-            path[was_inside][:, None] / 0.01
-        )
+        absorb[idx[was_inside]] *= transmit_per_cm[None] ** (path[was_inside][:, None] / 0.01)
         rd = ray_d[idx]
         n = hits.normals.copy()
         going_out = np.einsum("ij,ij->i", rd, hits.face_normals) > 0
@@ -240,9 +228,7 @@ def _shade_transparent(
         active = idx
     weight = (0.5 * (t_s + t_p))[:, None] * absorb
     transmitted = weight.astype(np.float32) * _trace_far(scene, ray_o, ray_d, 0.0)
-    dolp_t = np.clip((t_p - t_s) / np.maximum(t_p + t_s, 1e-12), 0.0, 1.0).astype(
-        np.float32
-    )
+    dolp_t = np.clip((t_p - t_s) / np.maximum(t_p + t_s, 1e-12), 0.0, 1.0).astype(np.float32)
     return transmitted.astype(np.float32), specular.astype(np.float32), dolp_t
 
 

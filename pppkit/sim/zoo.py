@@ -67,9 +67,7 @@ OBJECT_MATERIALS: dict[str, Material] = {
     ),
     "fork": _STAINLESS_STEEL,
     "knife": _STAINLESS_STEEL,
-    "bottle": Material(
-        "transparent", eta=1.52, albedo=(0.93, 0.97, 0.94), roughness=0.0
-    ),
+    "bottle": Material("transparent", eta=1.52, albedo=(0.93, 0.97, 0.94), roughness=0.0),
 }
 
 _SYM_AXIS_Z = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
@@ -121,9 +119,7 @@ class ObjectModel:
     def radius(self) -> float:
         """Largest vertex distance from the model origin (bounding sphere), metres (cached)."""
         if "radius" not in self._cache:
-            self._cache["radius"] = float(
-                np.linalg.norm(self.mesh.vertices, axis=1).max()
-            )
+            self._cache["radius"] = float(np.linalg.norm(self.mesh.vertices, axis=1).max())
         return self._cache["radius"]
 
     @property
@@ -132,7 +128,6 @@ class ObjectModel:
         if "intersector" not in self._cache:
             self._cache["intersector"] = MeshIntersector(self.mesh, self.corner_normals)
         return self._cache["intersector"]
-
 
 
 def _cup() -> trimesh.Trimesh:
@@ -156,10 +151,7 @@ def _cup() -> trimesh.Trimesh:
 
 def _teapot() -> trimesh.Trimesh:
     prof = [(0.0, 0.0), (0.045, 0.0), (0.048, 0.004)]
-    prof += [
-        (0.068 * math.sin(a) + 0.004, 0.055 - 0.05 * math.cos(a))
-        for a in np.linspace(0.35, math.pi - 0.55, 14)
-    ]
+    prof += [(0.068 * math.sin(a) + 0.004, 0.055 - 0.05 * math.cos(a)) for a in np.linspace(0.35, math.pi - 0.55, 14)]
     prof += [
         (0.035, 0.102),
         (0.036, 0.106),
@@ -169,9 +161,7 @@ def _teapot() -> trimesh.Trimesh:
     ]
     body = revolve(densify(prof, 0.006))
     spout = trimesh.creation.cone(radius=0.014, height=0.09, sections=32)
-    spout.apply_transform(
-        trimesh.transformations.rotation_matrix(math.radians(55), [0, 1, 0])
-    )
+    spout.apply_transform(trimesh.transformations.rotation_matrix(math.radians(55), [0, 1, 0]))
     spout.apply_translation([0.045, 0.0, 0.035])
     handle = arc_tube(0.035, 0.007, -math.pi / 2 - 0.1, math.pi / 2 + 0.1)
     handle.apply_transform(trimesh.transformations.rotation_matrix(math.pi, [0, 0, 1]))
@@ -259,10 +249,7 @@ def _knife() -> trimesh.Trimesh:
         0.008,
     )
     # blade: straight spine at +y, curved cutting edge toward the tip
-    edge = [
-        (0.004 + 0.1 * s, -0.006 - 0.004 * math.sin(math.pi * s) + 0.014 * s**3)
-        for s in np.linspace(0, 1, 12)
-    ]
+    edge = [(0.004 + 0.1 * s, -0.006 - 0.004 * math.sin(math.pi * s) + 0.014 * s**3) for s in np.linspace(0, 1, 12)]
     outline = np.array(edge + [(0.104, 0.008), (0.004, 0.008)])
     blade = extrude_convex(outline, 0.0016)
     return trimesh.util.concatenate([handle, blade])
@@ -272,8 +259,7 @@ def _bottle() -> trimesh.Trimesh:
     r, h, wall, neck = 0.035, 0.22, 0.0025, 0.013
     outer = [(0.0, 0.0), (r - 0.004, 0.0), (r, 0.005), (r, 0.13)]
     outer += [
-        (neck + (r - neck) * (0.5 + 0.5 * math.cos(a)), 0.13 + 0.05 * a / math.pi)
-        for a in np.linspace(0.2, math.pi, 8)
+        (neck + (r - neck) * (0.5 + 0.5 * math.cos(a)), 0.13 + 0.05 * a / math.pi) for a in np.linspace(0.2, math.pi, 8)
     ]
     outer += [
         (neck, h - 0.01),
@@ -395,9 +381,7 @@ def get_object(
         True
     """
     if name not in _BUILDERS:
-        raise ValueError(
-            f"unknown object {name!r}; the zoo has {OBJECT_NAMES} (use object_from_mesh for your own)"
-        )
+        raise ValueError(f"unknown object {name!r}; the zoo has {OBJECT_NAMES} (use object_from_mesh for your own)")
     key = (name, num_points, seed)
     if key not in _ZOO_CACHE:
         _ZOO_CACHE[key] = _make_model(
@@ -510,9 +494,7 @@ def resolve_objects(
         elif isinstance(spec, Mapping):
             spec = dict(spec)
             if "path" not in spec or "name" not in spec or "material" not in spec:
-                raise ValueError(
-                    f"object config needs 'name', 'path' and 'material', got keys {sorted(spec)}"
-                )
+                raise ValueError(f"object config needs 'name', 'path' and 'material', got keys {sorted(spec)}")
             out.append(
                 object_from_mesh(
                     spec.pop("path"),
@@ -523,13 +505,9 @@ def resolve_objects(
                 )
             )
         else:
-            raise TypeError(
-                f"objects entries must be names, ObjectModel or mappings, got {type(spec).__name__}"
-            )
+            raise TypeError(f"objects entries must be names, ObjectModel or mappings, got {type(spec).__name__}")
     names = [o.name for o in out]
     ids = [o.obj_id for o in out]
     if len(set(names)) != len(names) or len(set(ids)) != len(ids):
-        raise ValueError(
-            f"object names and ids must be unique, got names {names} and ids {ids}"
-        )
+        raise ValueError(f"object names and ids must be unique, got names {names} and ids {ids}")
     return out

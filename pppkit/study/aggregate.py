@@ -16,7 +16,11 @@ __all__ = ["FIGURES", "SPREAD", "aggregate_runs", "read_run_figures", "spread"]
 
 #: Figures taken from each run: name -> (section of report.json's summary, key). Recalls are in [0, 1].
 FIGURES: dict[str, tuple[str, str]] = {
-    **{f"{solver}/{key}": (solver, key) for solver in ("patch", "ransac") for key in ("add_s@0.1d", "add_s@0.05d", "re_median", "te_median")},
+    **{
+        f"{solver}/{key}": (solver, key)
+        for solver in ("patch", "ransac")
+        for key in ("add_s@0.1d", "add_s@0.05d", "re_median", "te_median")
+    },
     "normals/mean": ("normals", "mean"),
     "normals/median": ("normals", "median"),
     "normals/pct_11_25": ("normals", "pct_11_25"),
@@ -79,7 +83,9 @@ def spread(values: Sequence[float | None]) -> dict[str, Any]:
     }
 
 
-def aggregate_runs(runs: Sequence[StudyRun], figures: Mapping[str, Mapping[str, float | None] | None]) -> dict[str, Any]:
+def aggregate_runs(
+    runs: Sequence[StudyRun], figures: Mapping[str, Mapping[str, float | None] | None]
+) -> dict[str, Any]:
     """Per object and variant, mean and spread over seeds of every figure of the runs that finished.
 
     Args:
@@ -107,8 +113,21 @@ def aggregate_runs(runs: Sequence[StudyRun], figures: Mapping[str, Mapping[str, 
             }
         )
     rows = [
-        {"name": r.name, "object": r.object, "variant": r.variant, "seed": r.seed, "finished": figures.get(r.name) is not None, **(figures.get(r.name) or {})}
+        {
+            "name": r.name,
+            "object": r.object,
+            "variant": r.variant,
+            "seed": r.seed,
+            "finished": figures.get(r.name) is not None,
+            **(figures.get(r.name) or {}),
+        }
         for r in runs
     ]
     steps = sorted({int(row["steps"]) for row in rows if row.get("steps") is not None})
-    return {"spread": SPREAD, "cells": cells, "runs": rows, "missing": [r.name for r in runs if figures.get(r.name) is None], "steps": steps}
+    return {
+        "spread": SPREAD,
+        "cells": cells,
+        "runs": rows,
+        "missing": [r.name for r in runs if figures.get(r.name) is None],
+        "steps": steps,
+    }

@@ -32,9 +32,16 @@ def main(cfg: DictConfig) -> float | None:
 
         return run_study_job(cfg)
     if not cfg.aggregate_only:
-        raise ValueError("pppkit-study runs its matrix as a Hydra multirun (hydra.mode=MULTIRUN); aggregate_only=true aggregates alone")
+        raise ValueError(
+            "pppkit-study runs its matrix as a Hydra multirun (hydra.mode=MULTIRUN); aggregate_only=true aggregates alone"
+        )
     from pppkit.study.outputs import write_study
 
     hydra_cfg = HydraConfig.get()
-    write_study(Path(hydra_cfg.sweep.dir), cfg.study, hydra_cfg.runtime.choices.get("experiment"), f"val/{cfg.pnp.primary}/add_s@0.1d")
+    write_study(
+        Path(hydra_cfg.sweep.dir),
+        cfg.study,
+        hydra_cfg.runtime.choices.get("experiment"),
+        f"val/{cfg.pnp.primary}/add_s@0.1d",
+    )
     return None

@@ -19,11 +19,17 @@ def selected_runs(config: DictConfig) -> list[StudyRun]:
     runs = expand_study(config.study)
     for override in OverridesParser.create().parse_overrides(list(config.hydra.overrides.task)):
         if override.get_key_element() == "run":
-            wanted = list(override.sweep_string_iterator()) if override.is_sweep_override() else [override.get_value_element_as_str()]
+            wanted = (
+                list(override.sweep_string_iterator())
+                if override.is_sweep_override()
+                else [override.get_value_element_as_str()]
+            )
             known = {r.name for r in runs}
             unknown = [w for w in wanted if w not in known]
             if unknown:
-                raise ValueError(f"run={','.join(unknown)}: not runs of study {config.study.get('name')!r}; its runs: {', '.join(sorted(known))}")
+                raise ValueError(
+                    f"run={','.join(unknown)}: not runs of study {config.study.get('name')!r}; its runs: {', '.join(sorted(known))}"
+                )
             return [r for r in runs if r.name in wanted]
     return runs
 
@@ -42,7 +48,9 @@ class StudyCallback(Callback):
         study_dir = Path(config.hydra.sweep.dir)
         rendered: set[tuple[str, tuple[str, ...]]] = set()
         for run in selected_runs(config):
-            _, train_cfg = run_train_config(run, config, experiment, list(config.hydra.overrides.task), study_dir / "runs" / run.name)
+            _, train_cfg = run_train_config(
+                run, config, experiment, list(config.hydra.overrides.task), study_dir / "runs" / run.name
+            )
             key = (str(train_cfg.data.get("root")), tuple(train_cfg.data.objects))
             if key not in rendered:
                 ensure_dataset(train_cfg.data)
@@ -51,4 +59,9 @@ class StudyCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         from pppkit.study.outputs import write_study
 
-        write_study(config.hydra.sweep.dir, config.study, config.hydra.runtime.choices.get("experiment"), f"val/{config.pnp.primary}/add_s@0.1d")
+        write_study(
+            config.hydra.sweep.dir,
+            config.study,
+            config.hydra.runtime.choices.get("experiment"),
+            f"val/{config.pnp.primary}/add_s@0.1d",
+        )

@@ -15,7 +15,14 @@ from pppkit.study.matrix import StudyRun, expand_study, override_key, train_over
 from pppkit.study.state import RUN_RECORD, RunState, last_checkpoint, read_run_record, run_state
 from pppkit.study.timing import TrainTimer, timing_summary
 
-__all__ = ["STUDY_KEYS", "check_launchable", "command_line_train_overrides", "find_run", "run_study_job", "run_train_config"]
+__all__ = [
+    "STUDY_KEYS",
+    "check_launchable",
+    "command_line_train_overrides",
+    "find_run",
+    "run_study_job",
+    "run_train_config",
+]
 
 #: Keys of the study config that are not train-config keys (left out of each run's train overrides).
 STUDY_KEYS = ("study", "run", "aggregate_only", "experiment")
@@ -57,7 +64,12 @@ def check_launchable(trainer: Mapping[str, Any], environ: Mapping[str, str]) -> 
     devices = trainer.get("devices", 1)
     several = devices not in (1, "1", [0]) or int(trainer.get("num_nodes", 1)) > 1
     external = "SLURM_NTASKS" in environ or "LOCAL_RANK" in environ or "TORCHELASTIC_RUN_ID" in environ
-    if strategy.startswith("ddp") and not strategy.startswith(("ddp_spawn", "ddp_fork", "ddp_notebook")) and several and not external:
+    if (
+        strategy.startswith("ddp")
+        and not strategy.startswith(("ddp_spawn", "ddp_fork", "ddp_notebook"))
+        and several
+        and not external
+    ):
         raise ValueError(
             f"trainer.strategy={strategy} with devices={devices}: Lightning would re-run the pppkit-study command in each "
             "new process. In a study use trainer.strategy=ddp_spawn on one machine, or run under SLURM "
@@ -65,7 +77,9 @@ def check_launchable(trainer: Mapping[str, Any], environ: Mapping[str, str]) -> 
         )
 
 
-def run_train_config(run: StudyRun, cfg: DictConfig, experiment: str | None, task_overrides: Sequence[str], run_dir: Path) -> tuple[list[str], DictConfig]:
+def run_train_config(
+    run: StudyRun, cfg: DictConfig, experiment: str | None, task_overrides: Sequence[str], run_dir: Path
+) -> tuple[list[str], DictConfig]:
     """The run's train overrides (with ``resume=`` for an interrupted run) and the train config they compose."""
     from hydra import compose
 
@@ -101,7 +115,10 @@ def run_study_job(cfg: DictConfig) -> float | None:
     resumed = run_state(run_dir) is RunState.INTERRUPTED
     overrides, train_cfg = run_train_config(run, cfg, experiment, list(hydra_cfg.overrides.task), run_dir)
     check_launchable(train_cfg.trainer, os.environ)
-    print(f"pppkit-study: {run.name} {'resumes from its last checkpoint' if resumed else 'starts'}: pppkit-train {' '.join(overrides)}", flush=True)
+    print(
+        f"pppkit-study: {run.name} {'resumes from its last checkpoint' if resumed else 'starts'}: pppkit-train {' '.join(overrides)}",
+        flush=True,
+    )
     route_lightning_logs_to_root()
     t0 = time.perf_counter()
     outcome = run_train(train_cfg, run_dir, callbacks=[TrainTimer(run_dir / "timing.json")])
@@ -109,8 +126,12 @@ def run_study_job(cfg: DictConfig) -> float | None:
         return None
     print(train_summary(outcome), flush=True)
     if outcome.eval is None:
-        raise RuntimeError(f"{run.name}: training evaluated nothing on the test split (eval_after_fit=false or no checkpoint)")
-    segments = json.loads((run_dir / "timing.json").read_text(encoding="utf-8")) if (run_dir / "timing.json").is_file() else []
+        raise RuntimeError(
+            f"{run.name}: training evaluated nothing on the test split (eval_after_fit=false or no checkpoint)"
+        )
+    segments = (
+        json.loads((run_dir / "timing.json").read_text(encoding="utf-8")) if (run_dir / "timing.json").is_file() else []
+    )
     record = {
         "name": run.name,
         "object": run.object,

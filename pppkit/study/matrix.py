@@ -125,7 +125,9 @@ def merge_overrides(*lists: Sequence[str]) -> list[str]:
     return list(merged.values())
 
 
-def train_overrides(run: StudyRun, study: Mapping[str, Any], experiment: str | None, command_line: Sequence[str] = ()) -> list[str]:
+def train_overrides(
+    run: StudyRun, study: Mapping[str, Any], experiment: str | None, command_line: Sequence[str] = ()
+) -> list[str]:
     """The ``pppkit-train`` overrides of one run: what ``pppkit-train <these>`` composes is what the run trains.
 
     In order (a later override of the same key replaces an earlier one): ``experiment=<experiment>``,
@@ -161,4 +163,6 @@ def train_overrides(run: StudyRun, study: Mapping[str, Any], experiment: str | N
             f"the command line sets {clash}, which the study sets per run ({run.name}: {own}); "
             "change the study's objects, seeds or variants instead"
         )
-    return merge_overrides([f"experiment={experiment}"], recipes[experiment] or [], study.get("overrides") or [], command_line, own)
+    return merge_overrides(
+        [f"experiment={experiment}"], recipes[experiment] or [], study.get("overrides") or [], command_line, own
+    )

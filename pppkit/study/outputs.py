@@ -14,7 +14,9 @@ from pppkit.study.tables import write_study_files
 __all__ = ["write_study"]
 
 
-def write_study(study_dir: str | Path, study: Mapping[str, Any], experiment: str | None, val_key: str = "val/patch/add_s@0.1d") -> dict[str, Path]:
+def write_study(
+    study_dir: str | Path, study: Mapping[str, Any], experiment: str | None, val_key: str = "val/patch/add_s@0.1d"
+) -> dict[str, Path]:
     """Aggregate the finished runs under ``<study_dir>/runs/`` and write the study's files; missing runs are marked.
 
     Args:

@@ -39,7 +39,9 @@ def plot_study_bars(summary: Mapping[str, Any], out_png: str | Path) -> Path:
     objects = list(dict.fromkeys(c["object"] for c in cells))
     variants = list(dict.fromkeys(c["variant"] for c in cells))
     width = 0.8 / max(1, len(variants))
-    fig, axes = plt.subplots(1, len(_SOLVERS), figsize=(max(6.0, 1.6 * len(objects) * len(_SOLVERS) + 2), 3.8), dpi=110, sharey=True)
+    fig, axes = plt.subplots(
+        1, len(_SOLVERS), figsize=(max(6.0, 1.6 * len(objects) * len(_SOLVERS) + 2), 3.8), dpi=110, sharey=True
+    )
     for ax, (solver, title) in zip(axes, _SOLVERS):
         for j, variant in enumerate(variants):
             xs, means, errs, dots = [], [], [], []
@@ -71,7 +73,11 @@ def plot_study_bars(summary: Mapping[str, Any], out_png: str | Path) -> Path:
 
 
 def plot_study_curves(
-    study_dir: str | Path, runs: Sequence[StudyRun], out_png: str | Path, val_key: str = "val/patch/add_s@0.1d", train_key: str = "train/loss"
+    study_dir: str | Path,
+    runs: Sequence[StudyRun],
+    out_png: str | Path,
+    val_key: str = "val/patch/add_s@0.1d",
+    train_key: str = "train/loss",
 ) -> Path:
     """Learning curves of every run with a ``logs/metrics.csv``: one column per object, the training
     loss (smoothed, log scale) above and the validation figure below, one colour per variant, one
@@ -88,7 +94,9 @@ def plot_study_curves(
     variants = list(dict.fromkeys(r.variant for r in runs))
     seeds = list(dict.fromkeys(r.seed for r in runs))
     styles = ["-", "--", ":", "-."]
-    fig, axes = plt.subplots(2, len(objects), figsize=(3.6 * len(objects) + 1, 5.6), dpi=110, squeeze=False, sharex="col")
+    fig, axes = plt.subplots(
+        2, len(objects), figsize=(3.6 * len(objects) + 1, 5.6), dpi=110, squeeze=False, sharex="col"
+    )
     for col, obj in enumerate(objects):
         top, bottom = axes[0, col], axes[1, col]
         for run in (r for r in runs if r.object == obj):
@@ -96,11 +104,15 @@ def plot_study_curves(
             if not path.is_file():
                 continue
             series = read_metric_series(path)
-            style = dict(color=f"C{variants.index(run.variant)}", ls=styles[seeds.index(run.seed) % len(styles)], lw=1.2)
+            style = dict(
+                color=f"C{variants.index(run.variant)}", ls=styles[seeds.index(run.seed) % len(styles)], lw=1.2
+            )
             train = series.get(train_key, [])
             if train:
                 steps, values = zip(*train)
-                top.plot(steps, _smooth(list(values), max(1, len(values) // 20)), label=f"{run.variant} s{run.seed}", **style)
+                top.plot(
+                    steps, _smooth(list(values), max(1, len(values) // 20)), label=f"{run.variant} s{run.seed}", **style
+                )
                 top.set_yscale("log")
             val = [(s, v) for s, v in series.get(val_key, []) if not math.isnan(v)]
             if val:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +13,7 @@ __all__ = ["RUN_RECORD", "RunState", "last_checkpoint", "read_run_record", "run_
 RUN_RECORD = "run.json"
 
 
-class RunState(str, Enum):
+class RunState(StrEnum):
     """State of a run folder."""
 
     NEW = "new"  #: nothing to resume from

@@ -48,7 +48,8 @@ def study_markdown(summary: Mapping[str, Any], pictures: Sequence[str] = ()) -> 
         f"# Study `{study['name']}` (experiment={summary['experiment']})",
         "",
         f"- objects: {', '.join(study['objects'])}; variants: {', '.join(study['variants'])}; seeds: {', '.join(map(str, study['seeds']))}",
-        f"- runs: {len(runs)}, finished {len(runs) - len(missing)}" + (f", **missing: {', '.join(missing)}**" if missing else ""),
+        f"- runs: {len(runs)}, finished {len(runs) - len(missing)}"
+        + (f", **missing: {', '.join(missing)}**" if missing else ""),
         step_line,
         "- each run: the checkpoint chosen on the validation split (taken from the training frames), the test split evaluated once",
         f"- spread: {summary['spread']}",
@@ -88,7 +89,9 @@ def study_markdown(summary: Mapping[str, Any], pictures: Sequence[str] = ()) -> 
     return "\n".join(lines) + "\n"
 
 
-def write_study_files(study_dir: str | Path, summary: Mapping[str, Any], pictures: Sequence[str] = ()) -> dict[str, Path]:
+def write_study_files(
+    study_dir: str | Path, summary: Mapping[str, Any], pictures: Sequence[str] = ()
+) -> dict[str, Path]:
     """Write ``study.json`` (the whole aggregate) and ``study.md`` into ``study_dir``; returns their paths."""
     out = Path(study_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -82,4 +82,6 @@ def test_top_level_conf_is_the_packaged_hydra_tree():
     root = Path(__file__).parents[2]
     top = root / "conf" / "train.yaml"
     assert top.is_file(), "conf/train.yaml must exist at the repository's top level"
-    assert top.resolve() == (Path(pppkit.__file__).parent / "conf" / "train.yaml").resolve()  # one tree, shipped in the wheel
+    assert (
+        top.resolve() == (Path(pppkit.__file__).parent / "conf" / "train.yaml").resolve()
+    )  # one tree, shipped in the wheel

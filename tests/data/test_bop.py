@@ -11,8 +11,15 @@ import pytest
 import trimesh
 
 from pppkit.data import BOP_TARGETS, PolarPoseDataset, load_bop_scene, load_split, read_image, write_bop_dataset
+from pppkit.io import (
+    bop_rows,
+    load_scene_camera,
+    load_scene_gt,
+    load_scene_gt_info,
+    save_bop_detections,
+    write_bop_results,
+)
 from pppkit.sim import get_object
-from pppkit.io import bop_rows, load_scene_camera, load_scene_gt, load_scene_gt_info, save_bop_detections, write_bop_results
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +50,10 @@ def test_round_trip_gives_back_poses_cameras_masks_boxes(bop):
                 np.testing.assert_array_equal(back[im_id]["K"], cams[im_id]["K"])
                 for key in ("bbox_obj", "bbox_visib"):
                     np.testing.assert_array_equal(o[key], info[im_id][0][key])
-                assert o["visib_fract"] == info[im_id][0]["visib_fract"] and o["px_count_visib"] == info[im_id][0]["px_count_visib"]
+                assert (
+                    o["visib_fract"] == info[im_id][0]["visib_fract"]
+                    and o["px_count_visib"] == info[im_id][0]["px_count_visib"]
+                )
                 for kind in ("mask", "mask_visib"):
                     np.testing.assert_array_equal(o[kind], read_image(src / name / kind / f"{im_id:06d}.png") > 0)
                 assert o["mask_visib"].sum() == o["px_count_visib"]
@@ -65,8 +75,12 @@ def test_files_are_in_bop_units_and_names(bop):
     cam = json.loads((scene / "scene_camera.json").read_text())[str(im_id)]
     assert len(cam["cam_K"]) == 9 and cam["depth_scale"] == 0.1
     # per-instance masks, rgb = mean of the four polarised images
-    assert (scene / "mask_visib" / f"{im_id:06d}_000000.png").is_file() and (scene / "mask" / f"{im_id:06d}_000000.png").is_file()
-    pol = np.stack([read_image(src / name / "pol" / f"{im_id:06d}_{a}.png").astype(np.float64) for a in ("0", "45", "90", "135")])
+    assert (scene / "mask_visib" / f"{im_id:06d}_000000.png").is_file() and (
+        scene / "mask" / f"{im_id:06d}_000000.png"
+    ).is_file()
+    pol = np.stack(
+        [read_image(src / name / "pol" / f"{im_id:06d}_{a}.png").astype(np.float64) for a in ("0", "45", "90", "135")]
+    )
     rgb = read_image(scene / "rgb" / f"{im_id:06d}.png")
     assert rgb.dtype == read_image(src / name / "pol" / f"{im_id:06d}_0.png").dtype
     np.testing.assert_array_equal(rgb, np.round(pol.mean(0)).astype(rgb.dtype))
@@ -76,7 +90,9 @@ def test_files_are_in_bop_units_and_names(bop):
     assert info["diameter"] == pytest.approx(obj.info["diameter"] * 1000.0, rel=1e-9)
     mesh = trimesh.load(out / "models" / f"obj_{obj.obj_id:06d}.ply", process=False)
     np.testing.assert_allclose(mesh.extents, np.asarray(obj.extents) * 1000.0, rtol=1e-5)
-    assert (out / "models_eval" / f"obj_{obj.obj_id:06d}.ply").read_bytes() == (out / "models" / f"obj_{obj.obj_id:06d}.ply").read_bytes()
+    assert (out / "models_eval" / f"obj_{obj.obj_id:06d}.ply").read_bytes() == (
+        out / "models" / f"obj_{obj.obj_id:06d}.ply"
+    ).read_bytes()
     camera = json.loads((out / "camera.json").read_text())
     assert (camera["width"], camera["height"]) == rgb.shape[1::-1] and camera["fx"] == cam["cam_K"][0]
 
@@ -88,10 +104,17 @@ def test_results_csv_names_the_written_targets(bop, tmp_path):
     assert len(targets) == summary["targets"] == sum(len(v) for v in load_split(src)["test"].values())
     ds = PolarPoseDataset(src, "test", in_size=32, out_size=8)
     f = ds.frames
-    rows = bop_rows([x["scene_id"] for x in f], [x["im_id"] for x in f], [x["obj_id"] for x in f],
-                    np.stack([x["R"] for x in f]), np.stack([x["t"] for x in f]))
+    rows = bop_rows(
+        [x["scene_id"] for x in f],
+        [x["im_id"] for x in f],
+        [x["obj_id"] for x in f],
+        np.stack([x["R"] for x in f]),
+        np.stack([x["t"] for x in f]),
+    )
     write_bop_results(tmp_path / "pppnet-patch_pppsim-test.csv", rows)
-    assert {(r["scene_id"], r["im_id"], r["obj_id"]) for r in rows} == {(t["scene_id"], t["im_id"], t["obj_id"]) for t in targets}
+    assert {(r["scene_id"], r["im_id"], r["obj_id"]) for r in rows} == {
+        (t["scene_id"], t["im_id"], t["obj_id"]) for t in targets
+    }
     for r in rows:  # and the BOP scene of each row holds that pose
         (o,) = load_bop_scene(out / "test" / f"{r['scene_id']:06d}", masks=False)[r["im_id"]]["objects"]
         np.testing.assert_allclose(o["t"], r["t"], rtol=1e-12)
@@ -116,7 +139,7 @@ def test_bop_detections_give_the_test_boxes(small_dataset, tmp_path):
         base = {"scene_id": f["obj_id"], "image_id": f["im_id"], "time": 0.1}
         dets += [
             {**base, "category_id": f["obj_id"], "bbox": box.tolist(), "score": 0.9},
-            {**base, "category_id": f["obj_id"], "bbox": [0, 0, 5, 5], "score": 0.2},      # a weaker one
+            {**base, "category_id": f["obj_id"], "bbox": [0, 0, 5, 5], "score": 0.2},  # a weaker one
             {**base, "category_id": f["obj_id"] + 10, "bbox": [0, 0, 7, 7], "score": 0.99},  # another object
         ]
     path = tmp_path / "cnos_sim-test.json"
@@ -141,17 +164,34 @@ def test_bop_detections_errors_and_datamodule(small_dataset, tmp_path):
     from pppkit.data import PolarDataModule
 
     gt_ds = PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8)
-    dets = [{"scene_id": f["obj_id"], "image_id": f["im_id"], "category_id": f["obj_id"], "bbox": [1, 2, 30 + k, 40], "score": 1}
-            for k, f in enumerate(gt_ds.frames)]
+    dets = [
+        {
+            "scene_id": f["obj_id"],
+            "image_id": f["im_id"],
+            "category_id": f["obj_id"],
+            "bbox": [1, 2, 30 + k, 40],
+            "score": 1,
+        }
+        for k, f in enumerate(gt_ds.frames)
+    ]
     path = tmp_path / "dets.json"
     save_bop_detections(path, dets)
-    dm = PolarDataModule(str(small_dataset), in_size=32, out_size=8, num_workers=0, test_bbox="pred", test_detections=str(path),
-                         test_min_visib_fract=0.0)
+    dm = PolarDataModule(
+        str(small_dataset),
+        in_size=32,
+        out_size=8,
+        num_workers=0,
+        test_bbox="pred",
+        test_detections=str(path),
+        test_min_visib_fract=0.0,
+    )
     dm.setup("test")
     assert [f["bbox"].tolist() for f in dm.datasets["test"].frames] == [d["bbox"] for d in dets]
     save_bop_detections(path, dets[1:])
     f0 = gt_ds.frames[0]
-    with pytest.raises(ValueError, match=f"no detection of object {f0['obj_id']} in scene {f0['obj_id']}, image {f0['im_id']}"):
+    with pytest.raises(
+        ValueError, match=f"no detection of object {f0['obj_id']} in scene {f0['obj_id']}, image {f0['im_id']}"
+    ):
         PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8, bbox="pred", detections=path)
     with pytest.raises(ValueError, match="pass bbox='pred'"):
         PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8, detections=path)
@@ -162,5 +202,7 @@ def test_command_line_writes_the_test_split(small_dataset, tmp_path, capsys):
 
     main([str(small_dataset), str(tmp_path / "sim"), "--objects", "can"])
     summary = json.loads(capsys.readouterr().out)
-    assert summary["scenes"] == {"test": {"can": 3}} and summary["targets"] == len(load_split(small_dataset)["test"]["can"])
+    assert summary["scenes"] == {"test": {"can": 3}} and summary["targets"] == len(
+        load_split(small_dataset)["test"]["can"]
+    )
     assert sorted(p.name for p in (tmp_path / "sim" / "test").iterdir()) == ["000003"]

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from pppkit.data import PolarDataModule, PolarPoseDataset
+from pppkit.data import PolarDataModule, PolarPoseDataset, make_sample
 from pppkit.data.cache import FrameCache
-from pppkit.data import make_sample
 
 ROI = {"in_size": 32, "out_size": 8, "zoom_scale": (0.5, 1.5), "zoom_shift": 0.3}
 

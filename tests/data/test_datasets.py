@@ -67,12 +67,7 @@ def _check_batch(batch, B, S, s, M):
         if key in FLOAT_KEYS:
             assert batch[key].dtype == torch.float32, key
     assert batch["symmetric"].dtype == torch.bool
-    assert (
-        batch["obj_id"].dtype
-        == batch["im_id"].dtype
-        == batch["scene_id"].dtype
-        == torch.int64
-    )
+    assert batch["obj_id"].dtype == batch["im_id"].dtype == batch["scene_id"].dtype == torch.int64
     assert set(torch.unique(batch["mask"]).tolist()) <= {0.0, 1.0}
     assert batch["quad"].min() >= 0
     m = batch["mask"].bool().expand(-1, 3, -1, -1)
@@ -98,9 +93,7 @@ def _check_targets_decode(batch, s):
 
 
 def test_datamodule_on_disk_shapes_and_targets(small_dataset):
-    dm = PolarDataModule(
-        str(small_dataset), in_size=32, out_size=8, batch_size=3, num_workers=0, seed=1
-    )
+    dm = PolarDataModule(str(small_dataset), in_size=32, out_size=8, batch_size=3, num_workers=0, seed=1)
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
     _check_batch(batch, 3, 32, 8, 1)  # only the bottle is symmetric: no padding
@@ -112,9 +105,7 @@ def test_datamodule_on_disk_shapes_and_targets(small_dataset):
     dm.setup("test")
     assert len(dm.test_dataloader().dataset) == sum(len(ids) for ids in split["test"].values())
     info = dm.object_info()
-    assert [i["name"] for i in info] == ["cup", "can"] and [
-        i["symmetric"] for i in info
-    ] == [False, False]
+    assert [i["name"] for i in info] == ["cup", "can"] and [i["symmetric"] for i in info] == [False, False]
     assert info[1]["eta"] == 1.35 and len(info[0]["extents"]) == 3
 
 
@@ -123,9 +114,7 @@ def test_gt_roi_and_roi_intrinsics(small_dataset):
     s = ds[0]
     fr = ds.frames[0]
     x, y, w, h = fr["bbox"]
-    assert torch.allclose(
-        s["roi_center"], torch.tensor([x + w / 2, y + h / 2], dtype=torch.float32)
-    )
+    assert torch.allclose(s["roi_center"], torch.tensor([x + w / 2, y + h / 2], dtype=torch.float32))
     assert s["roi_size"].item() == pytest.approx(1.5 * max(w, h))
     # the object centre projected with K_roi lands where SITE says (ROI pixel units, in_size grid)
     p = s["K_roi"].double() @ s["t"].double()
@@ -150,21 +139,15 @@ def test_gt_roi_and_roi_intrinsics(small_dataset):
 
 def test_simulated_dataset_and_determinism():
     cam = DEFAULT_CAMERA.scaled(0.25)
-    a = SimulatedPolarDataset(
-        ["fork", "bottle"], length=4, seed=5, camera=cam, in_size=32, out_size=8
-    )
-    b = SimulatedPolarDataset(
-        ["fork", "bottle"], length=4, seed=5, camera=cam, in_size=32, out_size=8
-    )
+    a = SimulatedPolarDataset(["fork", "bottle"], length=4, seed=5, camera=cam, in_size=32, out_size=8)
+    b = SimulatedPolarDataset(["fork", "bottle"], length=4, seed=5, camera=cam, in_size=32, out_size=8)
     sa, sb = a[1], b[1]
     for key in SAMPLE_KEYS:
         assert torch.equal(sa[key], sb[key]), key
     assert sa["obj_id"].item() == 6 and a[0]["obj_id"].item() == 4
     assert sa["symmetric"].item() and not a[0]["symmetric"].item()
     assert sa["sym_R"].shape == a[0]["sym_R"].shape == (315, 3, 3)
-    c = SimulatedPolarDataset(
-        ["fork", "bottle"], length=4, seed=6, camera=cam, in_size=32, out_size=8
-    )
+    c = SimulatedPolarDataset(["fork", "bottle"], length=4, seed=6, camera=cam, in_size=32, out_size=8)
     assert not torch.equal(c[1]["quad"], sa["quad"])
     with pytest.raises(IndexError):
         a[4]
@@ -196,17 +179,11 @@ def test_datamodule_simulated_deterministic_with_workers():
 def test_zoom_in_varies_in_training_only(small_dataset):
     train = PolarPoseDataset(small_dataset, "train", ["cup"], in_size=32, out_size=8)
     test = PolarPoseDataset(small_dataset, "test", ["cup"], in_size=32, out_size=8)
-    assert not torch.equal(
-        train[0]["roi_center"], train[0]["roi_center"]
-    )  # a fresh zoom-in each call
+    assert not torch.equal(train[0]["roi_center"], train[0]["roi_center"])  # a fresh zoom-in each call
     assert torch.equal(test[0]["roi_center"], test[0]["roi_center"])
-    jit = PolarPoseDataset(
-        small_dataset, "test", ["cup"], in_size=32, out_size=8, bbox_jitter=0.1
-    )
+    jit = PolarPoseDataset(small_dataset, "test", ["cup"], in_size=32, out_size=8, bbox_jitter=0.1)
     assert not torch.equal(jit[0]["roi_center"], test[0]["roi_center"])
-    assert torch.equal(
-        jit[0]["roi_center"], jit[0]["roi_center"]
-    )  # test jitter is fixed per sample
+    assert torch.equal(jit[0]["roi_center"], jit[0]["roi_center"])  # test jitter is fixed per sample
 
 
 def test_bad_arguments(small_dataset, tmp_path):
@@ -219,9 +196,7 @@ def test_bad_arguments(small_dataset, tmp_path):
     with pytest.raises(FileNotFoundError, match="models_info.json"):
         PolarPoseDataset(small_dataset, "all", models_root=tmp_path)
     assert np.isclose(
-        PolarPoseDataset(small_dataset, "all", ["cup"], etas={"cup": 1.7})[0][
-            "eta"
-        ].item(),
+        PolarPoseDataset(small_dataset, "all", ["cup"], etas={"cup": 1.7})[0]["eta"].item(),
         1.7,
     )
 
@@ -238,8 +213,16 @@ def _epoch_batches(dm, epochs):
 
 @pytest.mark.parametrize("workers", [0, 2])
 def test_resumed_epoch_repeats_order_and_augmentation_exactly(workers):
-    kw = dict(objects=["cup"], in_size=32, out_size=8, batch_size=2, num_workers=workers, seed=4,
-              train_length=6, camera={"scale": 0.2})
+    kw = dict(
+        objects=["cup"],
+        in_size=32,
+        out_size=8,
+        batch_size=2,
+        num_workers=workers,
+        seed=4,
+        train_length=6,
+        camera={"scale": 0.2},
+    )
     straight = _epoch_batches(PolarDataModule(None, **kw), [0, 1, 2])
     resumed = _epoch_batches(PolarDataModule(None, **kw), [2])  # a new process would do this
     assert len(resumed[2]) == len(straight[2]) > 1
@@ -264,7 +247,9 @@ def test_epoch_sampler_and_keys():
     assert list(s) == e1 and list(EpochSampler(10, seed=2)) != e0
     with pytest.raises(ValueError, match="epoch"):
         s.set_epoch(-1)
-    ds = SimulatedPolarDataset(["can"], length=2, seed=0, camera=DEFAULT_CAMERA.scaled(0.2), in_size=32, out_size=8, train=True)
+    ds = SimulatedPolarDataset(
+        ["can"], length=2, seed=0, camera=DEFAULT_CAMERA.scaled(0.2), in_size=32, out_size=8, train=True
+    )
     a, b, c = ds[(1, 3)], ds[(1, 3)], ds[(1, 4)]
     assert torch.equal(a["roi_center"], b["roi_center"]) and not torch.equal(a["roi_center"], c["roi_center"])
     with pytest.raises(KeyError, match="index, epoch"):

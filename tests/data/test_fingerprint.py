@@ -63,7 +63,10 @@ def test_same_settings_only_add_frames(tmp_path):
 @pytest.mark.parametrize(
     ("change", "keys"),
     [
-        ({"camera": DEFAULT_CAMERA.scaled(0.12)}, {"camera.width", "camera.height", "camera.fx", "camera.fy", "camera.cx", "camera.cy"}),
+        (
+            {"camera": DEFAULT_CAMERA.scaled(0.12)},
+            {"camera.width", "camera.height", "camera.fx", "camera.fy", "camera.cx", "camera.cy"},
+        ),
         ({"config": {"bits": 16}}, {"scene.bits"}),
         ({"config": {"noise": False, "num_clutter": [1, 1]}}, {"scene.noise", "scene.num_clutter"}),
         ({"seed": 5}, {"seed"}),

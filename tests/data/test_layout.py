@@ -50,42 +50,23 @@ def test_layout_round_trip(small_dataset):
         obj = get_object(name)
         for im_id in range(5):
             frame = render_frame(obj, seed=(3, obj.obj_id, im_id), camera=CAM)
-            quad = np.stack(
-                [
-                    read_image(folder / "pol" / f"{im_id:06d}_{a}.png")
-                    for a in (0, 45, 90, 135)
-                ]
-            )
+            quad = np.stack([read_image(folder / "pol" / f"{im_id:06d}_{a}.png") for a in (0, 45, 90, 135)])
             assert quad.dtype == np.uint8
-            assert np.array_equal(
-                quad.transpose(0, 3, 1, 2), np.round(frame.quad * 255).astype(np.uint8)
-            )
+            assert np.array_equal(quad.transpose(0, 3, 1, 2), np.round(frame.quad * 255).astype(np.uint8))
             assert np.array_equal(
                 read_image(folder / "mask_visib" / f"{im_id:06d}.png") > 0,
                 frame.mask_visib,
             )
-            assert np.array_equal(
-                read_image(folder / "mask" / f"{im_id:06d}.png") > 0, frame.mask
-            )
+            assert np.array_equal(read_image(folder / "mask" / f"{im_id:06d}.png") > 0, frame.mask)
             m = frame.mask_visib
-            n = decode_normals(
-                read_image(folder / "gt_normals_visib" / f"{im_id:06d}.png")
-            )
+            n = decode_normals(read_image(folder / "gt_normals_visib" / f"{im_id:06d}.png"))
             assert np.abs(n[:, m] - frame.normals[:, m]).max() < 1e-4
             assert (n[:, ~m] == 0).all()
-            nocs = decode_nocs(
-                read_image(folder / "gt_nocs_visib" / f"{im_id:06d}.png")
-            )
+            nocs = decode_nocs(read_image(folder / "gt_nocs_visib" / f"{im_id:06d}.png"))
             assert np.abs(nocs[:, m] - frame.nocs[:, m]).max() < 1.0 / 65535
-            depth = (
-                read_image(folder / "depth" / f"{im_id:06d}.png")
-                * cams[im_id]["depth_scale"]
-                / 1000.0
-            )
+            depth = read_image(folder / "depth" / f"{im_id:06d}.png") * cams[im_id]["depth_scale"] / 1000.0
             assert np.abs(depth - frame.depth).max() < 1e-4
-            assert np.allclose(gt[im_id][0]["R"], frame.R) and np.allclose(
-                gt[im_id][0]["t"], frame.t
-            )
+            assert np.allclose(gt[im_id][0]["R"], frame.R) and np.allclose(gt[im_id][0]["t"], frame.t)
             assert gt[im_id][0]["obj_id"] == obj.obj_id
             assert np.allclose(cams[im_id]["K"], frame.K)
             assert info[im_id][0]["bbox_visib"].tolist() == frame.bbox_visib.tolist()
@@ -115,9 +96,7 @@ def test_dataset_reads_what_was_written(small_dataset):
     for key in ("train", "val", "test"):
         n = sum(len(ids) for ids in split[key].values())
         assert len(PolarPoseDataset(small_dataset, key, in_size=32, out_size=8)) == n
-    assert len(PolarPoseDataset(small_dataset, "test", ["cup"], in_size=32, out_size=8)) == len(
-        split["test"]["cup"]
-    )
+    assert len(PolarPoseDataset(small_dataset, "test", ["cup"], in_size=32, out_size=8)) == len(split["test"]["cup"])
 
 
 def test_16bit_images(tmp_path):
@@ -131,9 +110,7 @@ def test_16bit_images(tmp_path):
     )
     img = read_image(tmp_path / "knife" / "pol" / "000000_45.png")
     assert img.dtype == np.uint16
-    frame = render_frame(
-        get_object("knife"), seed=(0, 5, 0), camera=CAM, config=SceneConfig(bits=16)
-    )
+    frame = render_frame(get_object("knife"), seed=(0, 5, 0), camera=CAM, config=SceneConfig(bits=16))
     ds = PolarPoseDataset(tmp_path, "all", in_size=32, out_size=8)
     assert np.allclose(ds.load_frame(0)["quad"], frame.quad, atol=1e-7)
 
@@ -146,10 +123,7 @@ def test_encodings_round_trip():
     dec = decode_normals(encode_normals(n, m))
     assert np.abs(dec[:, m] - n[:, m]).max() < 1e-4 and (dec[:, ~m] == 0).all()
     x = rng.random((3, 4, 5))
-    assert (
-        np.abs(decode_nocs(encode_nocs(x, m))[:, m] - x[:, m]).max()
-        <= 0.5 / 65535 + 1e-9
-    )
+    assert np.abs(decode_nocs(encode_nocs(x, m))[:, m] - x[:, m]).max() <= 0.5 / 65535 + 1e-9
     # OpenCV's channel order is the same encoding reversed; values round half up and clip
     assert np.array_equal(encode_normals(n, m, bgr=True), encode_normals(n, m)[..., ::-1])
     edge = np.zeros((3, 1, 3))
@@ -157,9 +131,7 @@ def test_encodings_round_trip():
     assert encode_nocs(edge, np.ones((1, 3), bool))[0].tolist() == [[65535, 0, 0], [0, 65535, 0], [1, 0, 65535]]
     # 8-bit encodings (real data) decode too
     dec8 = decode_normals((encode_normals(n, m) // 257).astype(np.uint8))
-    assert (
-        np.degrees(np.arccos(np.clip((dec8[:, m] * n[:, m]).sum(0), -1, 1))).max() < 1.0
-    )
+    assert np.degrees(np.arccos(np.clip((dec8[:, m] * n[:, m]).sum(0), -1, 1))).max() < 1.0
 
 
 def test_in_process_render_keeps_the_callers_torch_threads(tmp_path):
@@ -227,9 +199,7 @@ def test_pred_bbox(small_dataset, tmp_path):
     (root / "cup" / "pred_bbox.json").write_text(json.dumps(preds))
     ds = PolarPoseDataset(root, "test", ["cup"], bbox="pred", in_size=32, out_size=8)
     s = ds[0]
-    assert s["roi_center"].tolist() == [50.0, 53.0] and s[
-        "roi_size"
-    ].item() == pytest.approx(1.5 * 42)
+    assert s["roi_center"].tolist() == [50.0, 53.0] and s["roi_size"].item() == pytest.approx(1.5 * 42)
 
 
 class _Interrupt(Exception):
@@ -245,9 +215,7 @@ def test_interrupted_render_resumes_without_duplicates(tmp_path, monkeypatch):
 
     def dying_write_frame(folder, im_id, frame, **kw):
         calls["n"] += 1
-        if (
-            calls["n"] == 3
-        ):  # die in the middle of the third frame, after some of its files
+        if calls["n"] == 3:  # die in the middle of the third frame, after some of its files
             original(folder, im_id, frame, **kw)
             os.remove(folder / "gt_nocs_visib" / f"{im_id:06d}.png")
             raise _Interrupt
@@ -257,17 +225,13 @@ def test_interrupted_render_resumes_without_duplicates(tmp_path, monkeypatch):
     with pytest.raises(_Interrupt):
         write_dataset(out, ["fork"], num_frames=4, camera=CAM, progress=False)
     monkeypatch.setattr(writer_mod, "write_frame", original)
-    assert not (
-        out / "fork" / "scene_gt.json"
-    ).exists()  # nothing merged from an unfinished run
+    assert not (out / "fork" / "scene_gt.json").exists()  # nothing merged from an unfinished run
     summary = write_dataset(out, ["fork"], num_frames=4, camera=CAM, progress=False)
     assert summary["rendered"] == 2 and summary["skipped"] == 2
     again = write_dataset(out, ["fork"], num_frames=4, camera=CAM, progress=False)
     assert again["rendered"] == 0 and again["skipped"] == 4
     files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
-    ref_files = sorted(
-        p.relative_to(ref).as_posix() for p in ref.rglob("*") if p.is_file()
-    )
+    ref_files = sorted(p.relative_to(ref).as_posix() for p in ref.rglob("*") if p.is_file())
     assert files == ref_files  # no duplicates, no temporary files
     assert not [f for f in files if ".tmp" in f]
     for f in files:
@@ -282,9 +246,7 @@ def test_parallel_workers_match_serial(tmp_path):
     write_dataset(b, ["cup"], num_frames=3, camera=CAM, workers=2, progress=False)
     for p in sorted((a / "cup" / "pol").glob("*.png")):
         assert p.read_bytes() == (b / "cup" / "pol" / p.name).read_bytes()
-    assert (a / "cup" / "scene_gt.json").read_text() == (
-        b / "cup" / "scene_gt.json"
-    ).read_text()
+    assert (a / "cup" / "scene_gt.json").read_text() == (b / "cup" / "scene_gt.json").read_text()
 
 
 def test_empty_boxes_and_low_visibility_are_skipped_loudly(small_dataset, tmp_path):
@@ -333,4 +295,3 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
     everything = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
     everything.setup("test")
     assert len(everything.datasets["test"]) == len(split["test"]["cup"])
-

@@ -94,8 +94,11 @@ def test_datamodule_validates_on_training_frames_never_on_test(small_dataset, tm
     real = PolarDataModule(str(root), in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
     real.setup(None)
     train, val, test = (_ids(real.datasets[k]) for k in ("train", "val", "test"))
-    assert val and not val & test and not val & train and train | val | test == _ids(
-        PolarPoseDataset(root, "all", in_size=32, out_size=8)
+    assert (
+        val
+        and not val & test
+        and not val & train
+        and train | val | test == _ids(PolarPoseDataset(root, "all", in_size=32, out_size=8))
     )
 
 

@@ -11,8 +11,12 @@ from pppkit.losses import symmetry_transforms
 
 ENTRY_MM = {
     "diameter": 120.5,
-    "min_x": -30.0, "min_y": -30.0, "min_z": -45.0,
-    "size_x": 60.0, "size_y": 60.0, "size_z": 90.0,
+    "min_x": -30.0,
+    "min_y": -30.0,
+    "min_z": -45.0,
+    "size_x": 60.0,
+    "size_y": 60.0,
+    "size_z": 90.0,
     "symmetries_discrete": [[1, 0, 0, 0, 0, -1, 0, 0, 0, 0, -1, 12.0, 0, 0, 0, 1]],
     "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 6.0]}],
 }
@@ -61,8 +65,16 @@ def test_round_trip(tmp_path):
 
 def test_save_from_extents_only(tmp_path):
     p = tmp_path / "m.json"
-    save_models_info(p, {4: {"diameter": 0.1, "extents": np.array([0.02, 0.04, 0.08]),
-                             "symmetries_discrete": [torch.eye(4).reshape(-1)]}})
+    save_models_info(
+        p,
+        {
+            4: {
+                "diameter": 0.1,
+                "extents": np.array([0.02, 0.04, 0.08]),
+                "symmetries_discrete": [torch.eye(4).reshape(-1)],
+            }
+        },
+    )
     raw = json.loads(p.read_text())["4"]
     assert raw["min_y"] == pytest.approx(-20.0) and raw["size_z"] == pytest.approx(80.0)
     with pytest.raises(ValueError, match="expects metres"):
@@ -76,7 +88,10 @@ def test_save_from_extents_only(tmp_path):
         ({"1": {**ENTRY_MM, "size_y": "big"}}, r"object 1\.size_y"),
         ({"x": ENTRY_MM}, r"key 'x' is not an integer"),
         ({"1": {**ENTRY_MM, "symmetries_discrete": [[1, 0, 0]]}}, r"symmetries_discrete\[0\] must be 16 numbers"),
-        ({"1": {**ENTRY_MM, "symmetries_continuous": [{"axis": [0, 0, 1]}]}}, r"symmetries_continuous\[0\] is missing key 'offset'"),
+        (
+            {"1": {**ENTRY_MM, "symmetries_continuous": [{"axis": [0, 0, 1]}]}},
+            r"symmetries_continuous\[0\] is missing key 'offset'",
+        ),
         ([1, 2], "expected a JSON object"),
     ],
 )
@@ -89,7 +104,7 @@ def test_errors_name_file_and_key(tmp_path, data, match):
 
 def test_corrupt_json_names_file(tmp_path):
     p = tmp_path / "models_info.json"
-    p.write_text("{\"1\": {")
+    p.write_text('{"1": {')
     with pytest.raises(ValueError, match="invalid JSON") as err:
         load_models_info(p)
     assert str(p) in str(err.value)

@@ -6,9 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from scipy.spatial.transform import Rotation
-
 from omegaconf import OmegaConf
+from scipy.spatial.transform import Rotation
 
 import pppkit.conf
 from pppkit.io import bop_dataset_name, bop_results_filename, bop_rows, read_bop_results, write_bop_results
@@ -20,8 +19,18 @@ CONF = Path(pppkit.conf.__file__).parent
 def _rows(n=5):
     Rs = Rotation.random(n, random_state=0).as_matrix()
     rng = np.random.default_rng(0)
-    return [{"scene_id": 1 + i // 3, "im_id": i // 2, "obj_id": 1 + i % 6, "score": float(rng.random()),
-             "R": Rs[i], "t": rng.normal(size=3) * 0.1 + [0, 0, 0.6], "time": 0.05 * (i // 2)} for i in range(n)]
+    return [
+        {
+            "scene_id": 1 + i // 3,
+            "im_id": i // 2,
+            "obj_id": 1 + i % 6,
+            "score": float(rng.random()),
+            "R": Rs[i],
+            "t": rng.normal(size=3) * 0.1 + [0, 0, 0.6],
+            "time": 0.05 * (i // 2),
+        }
+        for i in range(n)
+    ]
 
 
 def test_round_trip_exact(tmp_path):
@@ -40,7 +49,9 @@ def test_round_trip_exact(tmp_path):
 def test_file_format(tmp_path):
     p = tmp_path / "x_y-test.csv"
     R = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]])
-    write_bop_results(p, [{"scene_id": 2, "im_id": 9, "obj_id": 4, "score": 0.5, "R": R, "t": [0.001, -0.25, 1.5], "time": -1}])
+    write_bop_results(
+        p, [{"scene_id": 2, "im_id": 9, "obj_id": 4, "score": 0.5, "R": R, "t": [0.001, -0.25, 1.5], "time": -1}]
+    )
     header, line = p.read_text().splitlines()
     assert header == "scene_id,im_id,obj_id,score,R,t,time"
     fields = line.split(",")
@@ -66,8 +77,16 @@ def test_one_time_per_image_and_finite_poses(tmp_path):
 def test_bop_rows_from_tensors_skips_failures(tmp_path):
     R = torch.eye(3).expand(3, 3, 3)
     t = torch.tensor([[0.0, 0.0, 0.5], [math.nan] * 3, [0.1, 0.0, 0.5]], dtype=torch.float64)
-    rows = bop_rows(torch.tensor([1, 1, 1]), torch.tensor([0, 0, 1]), torch.tensor([3, 4, 3]), R, t,
-                    score=torch.tensor([0.9, 0.1, 0.8]), time=torch.tensor([0.064, 0.064, 0.07]), success=torch.tensor([True, False, True]))
+    rows = bop_rows(
+        torch.tensor([1, 1, 1]),
+        torch.tensor([0, 0, 1]),
+        torch.tensor([3, 4, 3]),
+        R,
+        t,
+        score=torch.tensor([0.9, 0.1, 0.8]),
+        time=torch.tensor([0.064, 0.064, 0.07]),
+        success=torch.tensor([True, False, True]),
+    )
     assert [(r["im_id"], r["obj_id"]) for r in rows] == [(0, 3), (1, 3)]
     assert rows[0]["score"] == pytest.approx(0.9) and rows[1]["time"] == pytest.approx(0.07)
     write_bop_results(tmp_path / "r.csv", rows)
@@ -83,8 +102,12 @@ def toolkit_parse_result_filename(path):
     info = name.split("_")
     method = info[0]
     dataset_info = info[1].split("-")  # IndexError for 'pppnet.patch_sim-test.csv', as in the toolkit
-    return {"method": method, "dataset": dataset_info[0], "split": dataset_info[1],
-            "split_type": dataset_info[2] if len(dataset_info) > 2 else None}
+    return {
+        "method": method,
+        "dataset": dataset_info[0],
+        "split": dataset_info[1],
+        "split_type": dataset_info[2] if len(dataset_info) > 2 else None,
+    }
 
 
 def test_toolkit_rule_refuses_the_old_names():
@@ -112,7 +135,12 @@ def test_every_written_name_parses_back(solver, dataset, split):
     # the names evaluate() writes: <method_name>-<solver>_<bop_dataset_name(data.name)>-<split>.csv
     name = bop_results_filename(f"pppnet-{solver}", bop_dataset_name(dataset), split)
     parsed = toolkit_parse_result_filename(name)
-    assert parsed == {"method": f"pppnet-{solver}", "dataset": bop_dataset_name(dataset), "split": split, "split_type": None}
+    assert parsed == {
+        "method": f"pppnet-{solver}",
+        "dataset": bop_dataset_name(dataset),
+        "split": split,
+        "split_type": None,
+    }
     assert name.endswith(".csv") and name.count(".") == 1
 
 
@@ -122,9 +150,16 @@ def test_filenames():
     name = bop_results_filename("pppnet", "tless", "test", "primesense")
     assert name == "pppnet_tless-test-primesense.csv"
     assert toolkit_parse_result_filename(name)["split_type"] == "primesense"
-    bad = [("ppp_net", "phocal", "test"), ("pppnet.patch", "phocal", "test"), ("pppnet", "pho-cal", "test"),
-           ("pppnet", "pho_cal", "test"), ("pppnet", "pho.cal", "test"), ("pppnet", "phocal", ""),
-           ("pppnet", "phocal", "te-st"), ("pppnet", "phocal", "test", "a_b")]
+    bad = [
+        ("ppp_net", "phocal", "test"),
+        ("pppnet.patch", "phocal", "test"),
+        ("pppnet", "pho-cal", "test"),
+        ("pppnet", "pho_cal", "test"),
+        ("pppnet", "pho.cal", "test"),
+        ("pppnet", "phocal", ""),
+        ("pppnet", "phocal", "te-st"),
+        ("pppnet", "phocal", "test", "a_b"),
+    ]
     for args in bad:
         with pytest.raises(ValueError, match="BOP toolkit parses"):
             bop_results_filename(*args)

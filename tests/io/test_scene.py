@@ -20,7 +20,9 @@ R0 = Rotation.from_euler("xyz", [10, -20, 30], degrees=True).as_matrix()
 
 def test_scene_gt_units(tmp_path):
     bop = tmp_path / "bop.json"
-    bop.write_text(json.dumps({"3": [{"cam_R_m2c": R0.reshape(-1).tolist(), "cam_t_m2c": [10.0, -20.0, 650.0], "obj_id": 5}]}))
+    bop.write_text(
+        json.dumps({"3": [{"cam_R_m2c": R0.reshape(-1).tolist(), "cam_t_m2c": [10.0, -20.0, 650.0], "obj_id": 5}]})
+    )
     gt = load_scene_gt(bop, unit="mm")
     assert list(gt) == [3] and gt[3][0]["obj_id"] == 5
     np.testing.assert_allclose(gt[3][0]["t"], [0.01, -0.02, 0.65])
@@ -30,7 +32,9 @@ def test_scene_gt_units(tmp_path):
     for unit, factor in (("m", 1.0), ("mm", 1e3)):
         p = tmp_path / f"gt_{unit}.json"
         save_scene_gt(p, gt, unit=unit)
-        assert json.loads(p.read_text())["3"][0]["cam_t_m2c"] == pytest.approx([0.01 * factor, -0.02 * factor, 0.65 * factor])
+        assert json.loads(p.read_text())["3"][0]["cam_t_m2c"] == pytest.approx(
+            [0.01 * factor, -0.02 * factor, 0.65 * factor]
+        )
         back = load_scene_gt(p, unit=unit)
         np.testing.assert_allclose(back[3][0]["t"], gt[3][0]["t"], rtol=1e-15)
         np.testing.assert_allclose(back[3][0]["R"], R0)
@@ -44,7 +48,10 @@ def test_scene_gt_units(tmp_path):
         ({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "obj_id": 1}, r"image 0\[0\] is missing key 'cam_t_m2c'"),
         ({"cam_R_m2c": [1, 0, 0], "cam_t_m2c": [0, 0, 1], "obj_id": 1}, r"image 0\[0\]\.cam_R_m2c must be 9 numbers"),
         ({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, None], "obj_id": 1}, r"cam_t_m2c"),
-        ({"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 1], "obj_id": 1.5}, r"obj_id must be an integer"),
+        (
+            {"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 1], "obj_id": 1.5},
+            r"obj_id must be an integer",
+        ),
     ],
 )
 def test_scene_gt_errors(tmp_path, entry, match):
@@ -58,7 +65,9 @@ def test_scene_gt_errors(tmp_path, entry, match):
 def test_scene_camera(tmp_path):
     K = np.array([[351.45, 0.0, 303.65], [0.0, 351.48, 251.42], [0.0, 0.0, 1.0]])
     p = tmp_path / "scene_camera.json"
-    save_scene_camera(p, {0: {"K": K, "depth_scale": 0.1, "R_w2c": R0, "t_w2c": np.array([0.1, 0.2, 0.3]), "elev": 45}, 1: {"K": K}})
+    save_scene_camera(
+        p, {0: {"K": K, "depth_scale": 0.1, "R_w2c": R0, "t_w2c": np.array([0.1, 0.2, 0.3]), "elev": 45}, 1: {"K": K}}
+    )
     raw = json.loads(p.read_text())
     assert raw["0"]["cam_t_w2c"] == pytest.approx([100.0, 200.0, 300.0]) and raw["0"]["elev"] == 45
     assert raw["1"]["depth_scale"] == 1.0
@@ -74,8 +83,17 @@ def test_scene_camera(tmp_path):
 
 def test_scene_gt_info(tmp_path):
     p = tmp_path / "scene_gt_info.json"
-    infos = {2: [{"bbox_obj": np.array([10, 20, 30, 40]), "bbox_visib": [10.5, 20, 30, 35], "px_count_all": 1200,
-                  "px_count_visib": 1000.0, "visib_fract": 0.8333}]}
+    infos = {
+        2: [
+            {
+                "bbox_obj": np.array([10, 20, 30, 40]),
+                "bbox_visib": [10.5, 20, 30, 35],
+                "px_count_all": 1200,
+                "px_count_visib": 1000.0,
+                "visib_fract": 0.8333,
+            }
+        ]
+    }
     save_scene_gt_info(p, infos)
     raw = json.loads(p.read_text())["2"][0]
     assert raw["bbox_obj"] == [10, 20, 30, 40] and isinstance(raw["bbox_obj"][0], int)

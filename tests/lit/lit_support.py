@@ -76,7 +76,9 @@ def _box_normals(nocs: torch.Tensor, mask: torch.Tensor, R: torch.Tensor) -> tor
 class BoxROIDataset(Dataset):
     """ROI samples of one box object (obj_id 1) with the batch keys of docs/architecture.md."""
 
-    def __init__(self, num: int, in_size: int = 64, out_size: int = 16, seed: int = 0, obj_id: int = 1, scene_id: int = 0) -> None:
+    def __init__(
+        self, num: int, in_size: int = 64, out_size: int = 16, seed: int = 0, obj_id: int = 1, scene_id: int = 0
+    ) -> None:
         self.num, self.in_size, self.out_size, self.seed = num, in_size, out_size, seed
         self.obj_id, self.scene_id = obj_id, scene_id
         g = torch.Generator().manual_seed(1234)
@@ -133,7 +135,9 @@ class BoxROIDataset(Dataset):
 class BoxDataModule(L.LightningDataModule):
     """Train / val / test loaders over :class:`BoxROIDataset` (disjoint seeds per split)."""
 
-    def __init__(self, train: int = 8, val: int = 4, test: int = 4, in_size: int = 64, out_size: int = 16, batch_size: int = 4) -> None:
+    def __init__(
+        self, train: int = 8, val: int = 4, test: int = 4, in_size: int = 64, out_size: int = 16, batch_size: int = 4
+    ) -> None:
         super().__init__()
         self.sizes = {"train": train, "val": val, "test": test}
         self.in_size, self.out_size, self.batch_size = in_size, out_size, batch_size
@@ -153,7 +157,16 @@ class BoxDataModule(L.LightningDataModule):
         return self._loader("test", False)
 
     def object_info(self) -> list[dict]:
-        return [{"obj_id": 1, "name": "box", "eta": 1.5, "extents": list(EXTENTS), "diameter": math.dist((0, 0, 0), EXTENTS), "symmetric": False}]
+        return [
+            {
+                "obj_id": 1,
+                "name": "box",
+                "eta": 1.5,
+                "extents": list(EXTENTS),
+                "diameter": math.dist((0, 0, 0), EXTENTS),
+                "symmetric": False,
+            }
+        ]
 
 
 class EpochRecorder(L.LightningModule):

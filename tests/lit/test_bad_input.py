@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from lit_support import compose
+
 from pppkit.lit.checkpoint import CheckpointError, load_checkpoint
 from pppkit.lit.module import PPPLitModule, plain
 from pppkit.lit.predictor import Predictor
@@ -18,7 +18,9 @@ K = np.array([[40.0, 0.0, 31.5], [0.0, 40.0, 23.5], [0.0, 0.0, 1.0]])
 def checkpoint(tmp_path_factory):
     """An untrained tiny PPP-Net saved as pppkit-train saves it (plain hyperparameters + state dict)."""
     cfg = compose("train", ["model/size=tiny"])
-    objects = [{"obj_id": 1, "name": "box", "eta": 1.5, "extents": [0.1, 0.07, 0.05], "diameter": 0.13, "symmetric": False}]
+    objects = [
+        {"obj_id": 1, "name": "box", "eta": 1.5, "extents": [0.1, 0.07, 0.05], "diameter": 0.13, "symmetric": False}
+    ]
     module = PPPLitModule(model=plain(cfg.model), objects=objects)
     path = tmp_path_factory.mktemp("ckpt") / "model.ckpt"
     torch.save({"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams), "global_step": 0}, path)
@@ -64,7 +66,9 @@ def test_a_corrupt_checkpoint_is_named_and_unsafe_loading_is_not_advised(checkpo
 def test_a_checkpoint_holding_python_objects_is_refused_safely(tmp_path):
     path = tmp_path / "objects.ckpt"
     torch.save({"state_dict": {}, "hyper_parameters": {"model": {}}, "extra": np.random.default_rng(0)}, path)
-    with pytest.raises(CheckpointError, match=r"objects\.ckpt: cannot read this checkpoint: it holds Python objects") as err:
+    with pytest.raises(
+        CheckpointError, match=r"objects\.ckpt: cannot read this checkpoint: it holds Python objects"
+    ) as err:
         load_checkpoint(path)
     assert "weights_only=False" not in str(err.value) and "never runs code" in str(err.value)
 

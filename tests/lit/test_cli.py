@@ -18,9 +18,21 @@ def _run(entry: str, args: list[str], cwd) -> str:
 @pytest.mark.parametrize(
     ("entry", "args", "expected"),
     [
-        ("train", ["experiment=ablation_rgb", "model/size=cpu"], ["variant: rgb", "encoder_depth: 18", "in_size: 128", "max_epochs: 200"]),
-        ("train", ["experiment=demo"], ["in_size: 64", "lr: 0.002", "objects:\n  - teapot", "_target_: torch.optim.AdamW"]),
-        ("evaluate", ["ckpt=some.ckpt", "data=layout", "data.root=/data/x"], ["ckpt: some.ckpt", "root: /data/x", "primary: patch"]),
+        (
+            "train",
+            ["experiment=ablation_rgb", "model/size=cpu"],
+            ["variant: rgb", "encoder_depth: 18", "in_size: 128", "max_epochs: 200"],
+        ),
+        (
+            "train",
+            ["experiment=demo"],
+            ["in_size: 64", "lr: 0.002", "objects:\n  - teapot", "_target_: torch.optim.AdamW"],
+        ),
+        (
+            "evaluate",
+            ["ckpt=some.ckpt", "data=layout", "data.root=/data/x"],
+            ["ckpt: some.ckpt", "root: /data/x", "primary: patch"],
+        ),
         ("render", ["data.objects=[cup,can]"], ["- cup\n  - can", "num_frames: 1000"]),
     ],
 )

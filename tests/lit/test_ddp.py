@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import lightning as L
 import pytest
-
 from lit_support import TINY, BoxDataModule, compose
+
 from pppkit.lit.module import PPPLitModule
 from pppkit.lit.run import run_train
 
@@ -42,7 +42,9 @@ def test_ddp_spawn_two_processes_reduce_validation_metrics(tmp_path):
 
     # Single process, same weights (DDP training ended on rank 0's weights, loaded back here)
     module = PPPLitModule.load_from_checkpoint(out.last_ckpt, map_location="cpu", weights_only=True)
-    single = L.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_checkpointing=False)
+    single = L.Trainer(
+        accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_checkpointing=False
+    )
     single.validate(module, datamodule=BoxDataModule(train=8, val=6, test=2, batch_size=1), verbose=False)
     ref = {k: float(v) for k, v in single.callback_metrics.items() if k in ddp}
     assert ref.keys() == ddp.keys()
@@ -59,17 +61,27 @@ def test_ddp_spawn_forwards_the_epoch_to_the_epoch_sampler_on_resume(tmp_path):
     import json
 
     import torch
-
     from lit_support import EpochRecorder
+
     from pppkit.data import PolarDataModule
 
     def dm():
         return PolarDataModule(
-            None, ["can"], in_size=32, out_size=8, batch_size=1, num_workers=0, seed=5,
-            train_length=4, val_length=2, camera={"scale": 0.15},
+            None,
+            ["can"],
+            in_size=32,
+            out_size=8,
+            batch_size=1,
+            num_workers=0,
+            seed=5,
+            train_length=4,
+            val_length=2,
+            camera={"scale": 0.15},
         )
 
-    common = dict(limit_val_batches=0, logger=False, enable_progress_bar=False, enable_model_summary=False, accelerator="cpu")
+    common = dict(
+        limit_val_batches=0, logger=False, enable_progress_bar=False, enable_model_summary=False, accelerator="cpu"
+    )
     first = L.Trainer(max_epochs=2, devices=1, default_root_dir=tmp_path / "first", **common)
     first.fit(EpochRecorder(str(tmp_path)), datamodule=dm())
     ckpt = tmp_path / "two.ckpt"

@@ -9,8 +9,8 @@ import sys
 
 import pytest
 import torch
-
 from lit_support import TINY, compose
+
 from pppkit.data import DatasetMismatchError, fingerprint_hash, load_fingerprint, load_split, select_objects
 from pppkit.lit.checkpoint import load_checkpoint
 from pppkit.lit.run import data_config_from_run, run_eval, run_render, run_train
@@ -62,7 +62,9 @@ def test_the_checkpoint_records_the_training_data_as_plain_data(run):
     assert f"root: {root.resolve()}" in (out.run_dir / "config.yaml").read_text()
 
 
-def test_eval_from_another_directory_with_a_lone_checkpoint_evaluates_the_training_data(run, tmp_path, monkeypatch, capsys):
+def test_eval_from_another_directory_with_a_lone_checkpoint_evaluates_the_training_data(
+    run, tmp_path, monkeypatch, capsys
+):
     base, out = run
     lone = tmp_path / "elsewhere" / "model.ckpt"  # outside its run folder: no config.yaml beside it
     lone.parent.mkdir()
@@ -77,13 +79,20 @@ def test_eval_from_another_directory_with_a_lone_checkpoint_evaluates_the_traini
     line = f"evaluating {root}, split test: {_test_rois(root)} ROIs of can (obj_id 3); dataset fingerprint {fp} (same as the training data)"
     assert line in capsys.readouterr().out
     info = ev.report["info"]
-    assert (info["dataset"], info["objects"], info["fingerprint"], info["fingerprint_vs_training"]) == (str(root), "can", fp, "same")
+    assert (info["dataset"], info["objects"], info["fingerprint"], info["fingerprint_vs_training"]) == (
+        str(root),
+        "can",
+        fp,
+        "same",
+    )
 
 
 def test_eval_refuses_objects_the_model_does_not_know(run, tmp_path):
     _, out = run
     args = [f"ckpt={out.last_ckpt}", "data.objects=[cup]", *EVAL]
-    with pytest.raises(ValueError, match=r"the model does not know cup \(obj_id 1\): it was trained on can \(obj_id 3\)"):
+    with pytest.raises(
+        ValueError, match=r"the model does not know cup \(obj_id 1\): it was trained on can \(obj_id 3\)"
+    ):
         run_eval(compose("eval", args), tmp_path, overrides=args)
 
 
@@ -118,5 +127,7 @@ def test_pppkit_render_exits_nonzero_on_a_changed_camera(run):
     args = [*DATA, f"data.root={root}", "data.camera={scale:0.2}", "hydra.run.dir=."]
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, cwd=base)
     assert proc.returncode != 0
-    assert "DatasetMismatchError" in proc.stderr and "camera.width" in proc.stderr and "data.overwrite=true" in proc.stderr
+    assert (
+        "DatasetMismatchError" in proc.stderr and "camera.width" in proc.stderr and "data.overwrite=true" in proc.stderr
+    )
     assert (base / "train_cwd" / "rel_data" / "fingerprint.json").read_bytes() == before

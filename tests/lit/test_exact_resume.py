@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 import torch
-
 from lit_support import TINY, compose
+
 from pppkit.lit.checkpoint import load_checkpoint
 from pppkit.lit.run import run_train
 

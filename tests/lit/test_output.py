@@ -65,7 +65,13 @@ def test_train_and_eval_commands_end_with_a_summary_and_print_lightning_once(tmp
     from lit_support import TINY
     from test_smoke import DATA
 
-    train_args = [*TINY, *DATA, f"data.root={tmp_path / 'data'}", "trainer.max_steps=2", "trainer.check_val_every_n_epoch=1"]
+    train_args = [
+        *TINY,
+        *DATA,
+        f"data.root={tmp_path / 'data'}",
+        "trainer.max_steps=2",
+        "trainer.check_val_every_n_epoch=1",
+    ]
     runs = {}
     for name, code, args in (
         ("train", "from pppkit.lit.cli import train; train()", train_args),
@@ -74,7 +80,10 @@ def test_train_and_eval_commands_end_with_a_summary_and_print_lightning_once(tmp
         if args is None:
             args = [f"ckpt={tmp_path / 'train' / 'checkpoints' / 'best.ckpt'}", "eval.overlays=0", "eval.sheet=0"]
         proc = subprocess.run(
-            [sys.executable, "-c", code, *args, f"hydra.run.dir={tmp_path / name}"], capture_output=True, text=True, timeout=600
+            [sys.executable, "-c", code, *args, f"hydra.run.dir={tmp_path / name}"],
+            capture_output=True,
+            text=True,
+            timeout=600,
         )
         assert proc.returncode == 0, proc.stderr[-3000:]
         runs[name] = proc
@@ -82,7 +91,7 @@ def test_train_and_eval_commands_end_with_a_summary_and_print_lightning_once(tmp
     assert train_out.count("GPU available") == 1, train_out[-3000:]
     assert train_out.count("Total params") == 1, train_out[-3000:]  # the model summary, once
     for name, proc in runs.items():
-        tail = proc.stdout[proc.stdout.index(f"pppkit-{name}"):]  # the summary closes the output
+        tail = proc.stdout[proc.stdout.index(f"pppkit-{name}") :]  # the summary closes the output
         assert re.search(r"patch\s+\d+\.\d %", tail) and re.search(r"ransac\s+\d+\.\d %", tail), tail
         report = Path(re.search(r"report: (\S+)", tail).group(1))
         assert report.is_file() and report.name == "report.md"

@@ -28,15 +28,29 @@ def test_points_behind_the_camera_are_not_drawn():
     assert torch.isnan(uv).all()
     image = np.zeros((64, 64, 3), np.uint8)
     nan = torch.full((3, 3), float("nan"))
-    out = draw_box_overlay(image, K, torch.full((3,), 0.1), torch.eye(3), torch.tensor([0.0, 0.0, 0.5]), nan, torch.full((3,), float("nan")))
+    out = draw_box_overlay(
+        image,
+        K,
+        torch.full((3,), 0.1),
+        torch.eye(3),
+        torch.tensor([0.0, 0.0, 0.5]),
+        nan,
+        torch.full((3,), float("nan")),
+    )
     assert (out[..., 1] > 0).any() and not (out[..., 2] > 0).any()  # GT (green) drawn, failed prediction (blue) not
 
 
 def test_recall_table_side_by_side():
     m = {
         "methods": {
-            "patch": {"objects": {"can": {"add_s@0.02d": 0.1, "add_s@0.05d": 0.2, "add_s@0.1d": 0.3}}, "mean": {"add_s@0.02d": 0.1, "add_s@0.05d": 0.2, "add_s@0.1d": 0.3}},
-            "ransac": {"objects": {"can": {"add_s@0.02d": 0.0, "add_s@0.05d": 0.5, "add_s@0.1d": None}}, "mean": {"add_s@0.02d": 0.0, "add_s@0.05d": 0.5, "add_s@0.1d": None}},
+            "patch": {
+                "objects": {"can": {"add_s@0.02d": 0.1, "add_s@0.05d": 0.2, "add_s@0.1d": 0.3}},
+                "mean": {"add_s@0.02d": 0.1, "add_s@0.05d": 0.2, "add_s@0.1d": 0.3},
+            },
+            "ransac": {
+                "objects": {"can": {"add_s@0.02d": 0.0, "add_s@0.05d": 0.5, "add_s@0.1d": None}},
+                "mean": {"add_s@0.02d": 0.0, "add_s@0.05d": 0.5, "add_s@0.1d": None},
+            },
         }
     }
     lines = recall_table(m, ["patch", "ransac"]).splitlines()

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import lightning as L
 import pytest
-import torch
 from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor
-
 from lit_support import TINY, BoxDataModule, compose
+
 from pppkit.lit.checkpoint import load_checkpoint
 from pppkit.lit.run import build_callbacks, build_logger, run_train
 
@@ -75,7 +74,9 @@ def test_logger_group_instantiates_under_the_run_dir(tmp_path):
         build_logger("csv", tmp_path)  # the old string form
 
 
-@pytest.mark.parametrize(("logger", "package"), [("mlflow", "mlflow"), ("wandb", "wandb"), ("tensorboard", "tensorboard")])
+@pytest.mark.parametrize(
+    ("logger", "package"), [("mlflow", "mlflow"), ("wandb", "wandb"), ("tensorboard", "tensorboard")]
+)
 def test_missing_logger_package_is_named(logger, package, tmp_path, monkeypatch):
     real = importlib.util.find_spec
     blocked = {"tensorboard", "tensorboardX"} if package == "tensorboard" else {package}

@@ -8,16 +8,23 @@ from pppkit.lit.predictor import Predictor
 from pppkit.models import PPPNet
 from pppkit.polar import estimate_refractive_index, render_polarisation, sphere_normals
 
-MODEL = {"encoder_depth": 18, "decoder_width": 32, "in_size": 64, "out_size": 16,
-         "patch_pnp": {"hidden": 32, "fc_dims": [64, 32], "num_groups": 8}}
+MODEL = {
+    "encoder_depth": 18,
+    "decoder_width": 32,
+    "in_size": 64,
+    "out_size": 16,
+    "patch_pnp": {"hidden": 32, "fc_dims": [64, 32], "num_groups": 8},
+}
 CENTER, RADIUS = (0.1, -0.05, 2.0), 0.5
 
 
 def _predictor() -> Predictor:
     torch.manual_seed(0)
     net = PPPNet(**MODEL)
-    ckpt = {"hyper_parameters": {"model": MODEL, "objects": [{"obj_id": 1, "eta": 1.5, "extents": [1.0, 1.0, 1.0]}]},
-            "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}}
+    ckpt = {
+        "hyper_parameters": {"model": MODEL, "objects": [{"obj_id": 1, "eta": 1.5, "extents": [1.0, 1.0, 1.0]}]},
+        "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
+    }
     return Predictor(ckpt)
 
 
@@ -40,7 +47,11 @@ def test_inputs_on_the_output_grid_recover_eta_of_a_rendered_sphere():
     predictor = _predictor()
     inputs = predictor.refractive_index_inputs(quad, K[0], box, [1])
     assert {k: tuple(v.shape) for k, v in inputs.items()} == {
-        "dolp": (1, 1, 16, 16), "aolp": (1, 1, 16, 16), "normals": (1, 3, 16, 16), "view_dirs": (1, 3, 16, 16), "mask": (1, 1, 16, 16)
+        "dolp": (1, 1, 16, 16),
+        "aolp": (1, 1, 16, 16),
+        "normals": (1, 3, 16, 16),
+        "view_dirs": (1, 3, 16, 16),
+        "mask": (1, 1, 16, 16),
     }
     pred = predictor(quad, K[0], box, [1])
     torch.testing.assert_close(inputs["normals"], pred.output.normals)
@@ -48,7 +59,9 @@ def test_inputs_on_the_output_grid_recover_eta_of_a_rendered_sphere():
     # the sphere's true normals along the output grid's rays: the rays and the pooled DOLP must line up
     normals, hit = _sphere_normals_on(inputs["view_dirs"])
     inner = hit & torch.nn.functional.max_pool2d((~hit).float(), 3, 1, 1).eq(0)  # away from the silhouette
-    fit = estimate_refractive_index(inputs["dolp"], normals, inputs["view_dirs"], inner, aolp=inputs["aolp"], min_pixels=10)
+    fit = estimate_refractive_index(
+        inputs["dolp"], normals, inputs["view_dirs"], inner, aolp=inputs["aolp"], min_pixels=10
+    )
     # a quarter-pixel shift of the rays gives a residual of 0.006; averaging the Stokes vectors of
     # each 4x4 block of a curved surface biases η by about 0.013
     assert bool(fit.determined) and float(fit.residual) < 0.002 and abs(float(fit.eta) - 1.6) < 0.02, fit

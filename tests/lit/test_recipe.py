@@ -7,9 +7,9 @@ import math
 import lightning as L
 import pytest
 import torch
+from lit_support import TINY, BoxDataModule, compose
 from omegaconf import OmegaConf
 
-from lit_support import TINY, BoxDataModule, compose
 from pppkit.lit.checkpoint import load_checkpoint
 from pppkit.lit.module import PPPLitModule
 from pppkit.lit.run import make_trainer, run_train
@@ -32,7 +32,9 @@ def test_cosine_factor_analytic_values():
     assert all(a >= b for a, b in zip(factors, factors[1:]))  # monotone after the warm-up
 
 
-@pytest.mark.parametrize("bad", [dict(total_steps=0), dict(total_steps=10, warmup_steps=-1), dict(total_steps=10, min_factor=2.0)])
+@pytest.mark.parametrize(
+    "bad", [dict(total_steps=0), dict(total_steps=10, warmup_steps=-1), dict(total_steps=10, min_factor=2.0)]
+)
 def test_warmup_cosine_rejects_bad_arguments(bad):
     opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
     with pytest.raises(ValueError):
@@ -41,7 +43,9 @@ def test_warmup_cosine_rejects_bad_arguments(bad):
 
 def test_build_optimizer_and_scheduler_from_target_configs():
     params = [torch.nn.Parameter(torch.zeros(3))]
-    opt = build_optimizer({"_target_": "torch.optim.AdamW", "lr": 3e-3, "betas": [0.8, 0.9], "weight_decay": 0.05}, params)
+    opt = build_optimizer(
+        {"_target_": "torch.optim.AdamW", "lr": 3e-3, "betas": [0.8, 0.9], "weight_decay": 0.05}, params
+    )
     assert isinstance(opt, torch.optim.AdamW)
     assert opt.param_groups[0]["betas"] == (0.8, 0.9) and opt.param_groups[0]["weight_decay"] == 0.05
     # no _target_: the paper's Adam and StepLR (configs and checkpoints written before the groups)
@@ -91,7 +95,9 @@ def test_cosine_schedule_is_stepped_per_optimisation_step_over_the_whole_fit(tmp
         ],
     )
     rec = _LearningRates()
-    out = run_train(cfg, tmp_path, datamodule=BoxDataModule(train=8, val=4, test=4), callbacks=[rec])  # 2 steps per epoch
+    out = run_train(
+        cfg, tmp_path, datamodule=BoxDataModule(train=8, val=4, test=4), callbacks=[rec]
+    )  # 2 steps per epoch
     assert out.global_step == steps
     expected = [lr * cosine_factor(s, steps, warm) for s in range(steps)]
     assert rec.lrs == pytest.approx(expected, rel=1e-6)  # crosses epoch boundaries: stepped per step, not per epoch
@@ -100,7 +106,9 @@ def test_cosine_schedule_is_stepped_per_optimisation_step_over_the_whole_fit(tmp
 
 
 def test_module_defaults_do_not_leak_into_another_optimizer():
-    module = PPPLitModule(model=OmegaConf.to_container(compose("train", TINY).model), optim={"_target_": "torch.optim.SGD", "lr": 0.1})
+    module = PPPLitModule(
+        model=OmegaConf.to_container(compose("train", TINY).model), optim={"_target_": "torch.optim.SGD", "lr": 0.1}
+    )
     assert module.hparams["optim"] == {"_target_": "torch.optim.SGD", "lr": 0.1}
     assert module.hparams["scheduler"]["_target_"].endswith("StepLR")  # the paper's schedule fills in
     assert isinstance(build_optimizer(module.hparams["optim"], module.parameters()), torch.optim.SGD)
@@ -121,7 +129,9 @@ def test_default_monitor_names_a_validation_key_on_a_validation_split():
 
 
 def test_lr_factors_make_parameter_groups_scheduled_like_the_rest():
-    module = PPPLitModule(model=_TINY_NET, optim={"_target_": "torch.optim.AdamW", "lr": 2e-3}, lr_factors={"pnp": 0.25})
+    module = PPPLitModule(
+        model=_TINY_NET, optim={"_target_": "torch.optim.AdamW", "lr": 2e-3}, lr_factors={"pnp": 0.25}
+    )
     groups = module.parameter_groups()
     assert [g.get("lr") for g in groups] == [None, pytest.approx(5e-4)]
     pnp = {id(p) for p in module.net.pnp.parameters()}
@@ -129,12 +139,20 @@ def test_lr_factors_make_parameter_groups_scheduled_like_the_rest():
     assert not pnp & {id(p) for p in groups[0]["params"]}
     assert sum(len(g["params"]) for g in groups) == len(list(module.parameters()))
     optimizer = build_optimizer(module.hparams["optim"], groups)
-    build_scheduler({"_target_": "pppkit.lit.schedules.warmup_cosine", "warmup_steps": 4, "interval": "step"}, optimizer, 10)
+    build_scheduler(
+        {"_target_": "pppkit.lit.schedules.warmup_cosine", "warmup_steps": 4, "interval": "step"}, optimizer, 10
+    )
     trunk, head = (g["lr"] for g in optimizer.param_groups)
     assert head == pytest.approx(0.25 * trunk)
     with pytest.raises(ValueError, match="lr_factors.*'patch'"):
         PPPLitModule(model=_TINY_NET, lr_factors={"patch": 0.5}).parameter_groups()
 
 
-_TINY_NET = {"encoder_depth": 18, "encoder_width": 16, "decoder_width": 16, "in_size": 64, "out_size": 16,
-             "patch_pnp": {"hidden": 16, "fc_dims": [32], "num_groups": 4}}
+_TINY_NET = {
+    "encoder_depth": 18,
+    "encoder_width": 16,
+    "decoder_width": 16,
+    "in_size": 64,
+    "out_size": 16,
+    "patch_pnp": {"hidden": 16, "fc_dims": [32], "num_groups": 4},
+}

@@ -34,7 +34,9 @@ def _kill_while_writing(root, timeout=240.0):
     code = "import sys; sys.argv = ['pppkit-render'] + sys.argv[1:]; from pppkit.lit.cli import render; render()"
     proc = subprocess.Popen(
         [sys.executable, "-c", code, *ARGS, f"data.root={root}", f"hydra.run.dir={root.parent / 'hydra'}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,  # its own group: the workers too
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,  # its own group: the workers too
     )
     records = root / "cup" / ".frames"
     deadline = time.monotonic() + timeout

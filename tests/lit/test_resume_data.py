@@ -15,9 +15,7 @@ class _Recorder(L.LightningModule):
         self.seen = {}
 
     def training_step(self, batch, _):
-        self.seen.setdefault(self.current_epoch, []).append(
-            (batch["im_id"].tolist(), batch["roi_center"].clone())
-        )
+        self.seen.setdefault(self.current_epoch, []).append((batch["im_id"].tolist(), batch["roi_center"].clone()))
         return (self.w - batch["quad"].mean()) ** 2
 
     def configure_optimizers(self):
@@ -26,15 +24,29 @@ class _Recorder(L.LightningModule):
 
 def _dm():
     return PolarDataModule(
-        None, ["knife"], in_size=32, out_size=8, batch_size=2, num_workers=0, seed=7,
-        train_length=4, val_length=2, camera={"scale": 0.15},
+        None,
+        ["knife"],
+        in_size=32,
+        out_size=8,
+        batch_size=2,
+        num_workers=0,
+        seed=7,
+        train_length=4,
+        val_length=2,
+        camera={"scale": 0.15},
     )
 
 
 def _trainer(epochs, root):
     return L.Trainer(
-        max_epochs=epochs, limit_val_batches=0, logger=False, enable_progress_bar=False,
-        enable_model_summary=False, default_root_dir=root, accelerator="cpu", devices=1,
+        max_epochs=epochs,
+        limit_val_batches=0,
+        logger=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        default_root_dir=root,
+        accelerator="cpu",
+        devices=1,
     )
 
 

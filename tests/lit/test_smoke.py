@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 import torch
-
 from lit_support import TINY, compose
+
 from pppkit.data import load_split
 from pppkit.io import read_bop_results
 from pppkit.lit.data import build_datamodule
@@ -47,7 +47,10 @@ def test_train_then_eval_writes_every_file(trained):
     for key in ("report_md", "report_json", "bop_patch", "bop_ransac", "overlays", "sheet"):
         assert ev.files[key].is_file() and ev.files[key].stat().st_size > 0, key
     # names the BOP toolkit parses back (tests/io/test_results.py holds its rule)
-    assert (ev.files["bop_patch"].name, ev.files["bop_ransac"].name) == ("pppnet-patch_smoke-test.csv", "pppnet-ransac_smoke-test.csv")
+    assert (ev.files["bop_patch"].name, ev.files["bop_ransac"].name) == (
+        "pppnet-patch_smoke-test.csv",
+        "pppnet-ransac_smoke-test.csv",
+    )
     report = json.loads(ev.files["report_json"].read_text())
     assert report["info"]["num_rois"] == _test_frames(root)  # every test frame of the 8, none of the val ones
     for m in ("patch", "ransac"):
@@ -61,7 +64,11 @@ def test_train_then_eval_writes_every_file(trained):
     assert len(rows) == int(poses["success"].sum())
     ok = np.flatnonzero(poses["success"])
     for row, i in zip(rows, ok):
-        assert (row["scene_id"], row["im_id"], row["obj_id"]) == (poses["scene_id"][i], poses["im_id"][i], poses["obj_id"][i])
+        assert (row["scene_id"], row["im_id"], row["obj_id"]) == (
+            poses["scene_id"][i],
+            poses["im_id"][i],
+            poses["obj_id"][i],
+        )
         np.testing.assert_allclose(row["R"], poses["R"][i], atol=1e-6)
         np.testing.assert_allclose(row["t"], poses["t"][i], atol=1e-6)
 
@@ -90,7 +97,10 @@ def test_eval_on_a_checkpoint_is_deterministic(trained):
         for k, v in a.result.poses[m].items():
             np.testing.assert_array_equal(v, b.result.poses[m][k])
     # and it measures what the evaluation after training measured
-    assert _without_times(a.report["metrics"]) == _without_times(out.eval.report["metrics"]), (a.report["info"], out.eval.report["info"])
+    assert _without_times(a.report["metrics"]) == _without_times(out.eval.report["metrics"]), (
+        a.report["info"],
+        out.eval.report["info"],
+    )
 
 
 def test_predictor_gives_the_poses_of_eval(trained):

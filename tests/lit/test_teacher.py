@@ -5,8 +5,8 @@ from __future__ import annotations
 import lightning as L
 import pytest
 import torch
-
 from lit_support import TINY, BoxDataModule, compose
+
 from pppkit.lit.run import run_train
 from pppkit.lit.teacher import teacher_fraction, teacher_maps, teacher_samples
 from pppkit.models.decoder import GeometryMaps
@@ -14,7 +14,9 @@ from pppkit.models.decoder import GeometryMaps
 
 def _maps_and_truth(B: int = 3, s: int = 4):
     g = torch.Generator().manual_seed(0)
-    maps = GeometryMaps(torch.randn(B, 1, s, s, generator=g), torch.randn(B, 3, s, s, generator=g), torch.rand(B, 3, s, s, generator=g))
+    maps = GeometryMaps(
+        torch.randn(B, 1, s, s, generator=g), torch.randn(B, 3, s, s, generator=g), torch.rand(B, 3, s, s, generator=g)
+    )
     mask = (torch.rand(B, 1, s, s, generator=g) > 0.5).float()
     truth = {"mask": mask, "nocs": torch.rand(B, 3, s, s, generator=g), "normals": torch.randn(B, 3, s, s, generator=g)}
     return maps, truth
@@ -54,7 +56,9 @@ class _PnpInputs(L.Callback):
 
     def on_train_batch_start(self, trainer, module, batch, batch_idx):
         step = trainer.global_step
-        self.handle = module.net.pnp.register_forward_pre_hook(lambda m, args: self.seen.append((step, args[0].detach().clone(), batch)))
+        self.handle = module.net.pnp.register_forward_pre_hook(
+            lambda m, args: self.seen.append((step, args[0].detach().clone(), batch))
+        )
 
     def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
         self.handle.remove()
@@ -62,13 +66,25 @@ class _PnpInputs(L.Callback):
 
 @pytest.mark.parametrize("steps", [0, 2])
 def test_training_feeds_ground_truth_to_patch_pnp_during_the_teacher_steps(tmp_path, steps):
-    cfg = compose("train", [*TINY, f"teacher.steps={steps}", "trainer.max_steps=3", "trainer.max_epochs=10",
-                            "trainer.check_val_every_n_epoch=10", "eval_after_fit=false", "checkpoint.monitor=null"])
+    cfg = compose(
+        "train",
+        [
+            *TINY,
+            f"teacher.steps={steps}",
+            "trainer.max_steps=3",
+            "trainer.max_epochs=10",
+            "trainer.check_val_every_n_epoch=10",
+            "eval_after_fit=false",
+            "checkpoint.monitor=null",
+        ],
+    )
     rec = _PnpInputs()
     run_train(cfg, tmp_path, datamodule=BoxDataModule(train=8, val=4, test=4), callbacks=[rec])
     assert [step for step, _, _ in rec.seen] == [0, 1, 2]
     for step, x, batch in rec.seen:
         inside = (batch["mask"] > 0.5).expand(-1, 3, -1, -1)
-        matches_truth = torch.allclose(x[:, :3][inside], batch["nocs"][inside]) and torch.allclose(x[:, 3:6][inside], batch["normals"][inside])
+        matches_truth = torch.allclose(x[:, :3][inside], batch["nocs"][inside]) and torch.allclose(
+            x[:, 3:6][inside], batch["normals"][inside]
+        )
         # step 0 of a teacher run: every sample (fraction 1); from step `steps` on and without teacher: none
         assert matches_truth == (steps > 0 and step == 0), step

@@ -8,8 +8,8 @@ from pathlib import Path
 import lightning as L
 import pytest
 import torch
-
 from lit_support import TINY, BoxDataModule, compose
+
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.run import run_train
 

@@ -38,7 +38,9 @@ def test_normals_loss_values_and_scale_invariance():
     m = torch.ones(1, 1, 2, 2, dtype=torch.float64)
     assert normals_loss(5 * gt, gt, m) == 0
     assert torch.isclose(normals_loss(-gt, gt, m), torch.tensor(2.0, dtype=torch.float64))
-    assert torch.isclose(normals_loss(_normals([1.0, 0.0, -1.0]), gt, m), torch.tensor(1 - 2**-0.5, dtype=torch.float64))
+    assert torch.isclose(
+        normals_loss(_normals([1.0, 0.0, -1.0]), gt, m), torch.tensor(1 - 2**-0.5, dtype=torch.float64)
+    )
 
 
 def test_zero_length_prediction_is_safe():
@@ -53,7 +55,9 @@ def test_empty_masks_give_zero_not_nan():
     m = torch.zeros(2, 1, 4, 4)
     pred_n = torch.randn(2, 3, 4, 4, requires_grad=True)
     nocs = torch.rand(2, 3, 4, 4, requires_grad=True)
-    total, terms = GeometryLoss()(torch.randn(2, 1, 4, 4), nocs, pred_n, m, torch.rand(2, 3, 4, 4), torch.randn(2, 3, 4, 4))
+    total, terms = GeometryLoss()(
+        torch.randn(2, 1, 4, 4), nocs, pred_n, m, torch.rand(2, 3, 4, 4), torch.randn(2, 3, 4, 4)
+    )
     assert terms["nocs"] == 0 and terms["normals"] == 0 and torch.isfinite(total)
     total.backward()
     assert torch.isfinite(pred_n.grad).all() and torch.isfinite(nocs.grad).all()
@@ -61,7 +65,11 @@ def test_empty_masks_give_zero_not_nan():
 
 def test_geometry_loss_weights_and_optional_normals():
     g = torch.Generator().manual_seed(1)
-    logits, nocs_p, nocs_g = torch.randn(2, 1, 8, 8, generator=g), torch.rand(2, 3, 8, 8, generator=g), torch.rand(2, 3, 8, 8, generator=g)
+    logits, nocs_p, nocs_g = (
+        torch.randn(2, 1, 8, 8, generator=g),
+        torch.rand(2, 3, 8, 8, generator=g),
+        torch.rand(2, 3, 8, 8, generator=g),
+    )
     n_p, n_g = torch.randn(2, 3, 8, 8, generator=g), torch.randn(2, 3, 8, 8, generator=g)
     mask = (torch.rand(2, 1, 8, 8, generator=g) > 0.5).float()
     loss = GeometryLoss(w_mask=2.0, w_nocs=0.5, w_normals=3.0, mask_kind="bce")

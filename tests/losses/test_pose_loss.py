@@ -18,9 +18,19 @@ def _random_rotations(n, gen):
     q = q / q.norm(dim=-1, keepdim=True)
     w, x, y, z = q.unbind(-1)
     return torch.stack(
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-         2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-         2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1).reshape(n, 3, 3)
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - z * w),
+            2 * (x * z + y * w),
+            2 * (x * y + z * w),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - x * w),
+            2 * (x * z - y * w),
+            2 * (y * z + x * w),
+            1 - 2 * (x * x + y * y),
+        ],
+        -1,
+    ).reshape(n, 3, 3)
 
 
 @pytest.fixture
@@ -43,7 +53,9 @@ def test_hand_value_cube_corners():
     pts = torch.tensor([[sx, sy, sz] for sx in (-a, a) for sy in (-a, a) for sz in (-a, a)], dtype=D)[None]
     Rz = torch.tensor([[[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]], dtype=D)
     extents = torch.full((1, 3), 2 * a, dtype=D)
-    assert torch.isclose(point_matching_loss(Rz, torch.eye(3, dtype=D)[None], pts, extents=extents), torch.tensor(1.0, dtype=D))
+    assert torch.isclose(
+        point_matching_loss(Rz, torch.eye(3, dtype=D)[None], pts, extents=extents), torch.tensor(1.0, dtype=D)
+    )
     # The cube is symmetric under Rz: with that symmetry the loss vanishes.
     sym = torch.stack([torch.eye(3, dtype=D), Rz[0]])[None]
     assert point_matching_loss(Rz, torch.eye(3, dtype=D)[None], pts, sym, extents=extents) == 0
@@ -86,8 +98,14 @@ def test_translation_inclusive_variant():
     pts = torch.tensor([[[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]]], dtype=D)
     I = torch.eye(3, dtype=D)[None]
     t_gt = torch.tensor([[0.0, 0.0, 0.5]], dtype=D)
-    loss = point_matching_loss(I, I, pts, extents=torch.tensor([[0.2, 0.1, 0.1]], dtype=D),
-                               t_pred=t_gt + torch.tensor([[0.01, -0.02, 0.0]], dtype=D), t_gt=t_gt)
+    loss = point_matching_loss(
+        I,
+        I,
+        pts,
+        extents=torch.tensor([[0.2, 0.1, 0.1]], dtype=D),
+        t_pred=t_gt + torch.tensor([[0.01, -0.02, 0.0]], dtype=D),
+        t_gt=t_gt,
+    )
     assert torch.isclose(loss, torch.tensor(0.03 / 0.2, dtype=D))
     with pytest.raises(ValueError, match="together"):
         point_matching_loss(I, I, pts, t_pred=t_gt)
@@ -105,7 +123,9 @@ def test_translation_inclusive_with_symmetry_offsets(gen):
     # Equivalent ground truth (R S, R s + t) gives the same loss; the set is a group of order 2.
     R_eq = R_gt @ sym_R[:, 1]
     t_eq = t_gt + (R_gt @ sym_t[:, 1, :, None])[..., 0]
-    assert torch.isclose(point_matching_loss(R_pred, R_eq, pts, sym_R, t_pred=t_pred, t_gt=t_eq, sym_t=sym_t), base, rtol=1e-10)
+    assert torch.isclose(
+        point_matching_loss(R_pred, R_eq, pts, sym_R, t_pred=t_pred, t_gt=t_eq, sym_t=sym_t), base, rtol=1e-10
+    )
 
 
 def test_chunking_does_not_change_the_result(gen, monkeypatch):
@@ -164,8 +184,12 @@ def test_closest_by_rotation(gen):
     R_pred, R_gt = _random_rotations(B, gen), _random_rotations(B, gen)
     loss = point_matching_loss(R_pred, R_gt, pts, sym_R, closest="rotation")
     # Reference: the symmetric ground truth with the smallest geodesic angle, then the plain loss.
-    angles = torch.stack([torch.stack([torch.arccos(((R_pred[b].T @ R_gt[b] @ S).trace() - 1).clamp(-2, 2) / 2) for S in sym_R[b]])
-                          for b in range(B)])
+    angles = torch.stack(
+        [
+            torch.stack([torch.arccos(((R_pred[b].T @ R_gt[b] @ S).trace() - 1).clamp(-2, 2) / 2) for S in sym_R[b]])
+            for b in range(B)
+        ]
+    )
     best = angles.argmin(1)
     R_ref = torch.stack([R_gt[b] @ sym_R[b, best[b]] for b in range(B)])
     assert torch.isclose(loss, point_matching_loss(R_pred, R_ref, pts))

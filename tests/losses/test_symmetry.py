@@ -71,7 +71,9 @@ def test_continuous_only_counts(step, count):
 def test_continuous_offset_fixes_the_axis():
     info = {"symmetries_continuous": [{"axis": [1, 1, 0], "offset": [10.0, -10.0, 5.0]}]}
     R, t = _compare(info, 0.05)
-    on_axis = torch.tensor([0.010, -0.010, 0.005], dtype=torch.float64) + 0.3 * torch.tensor([1.0, 1.0, 0.0], dtype=torch.float64)
+    on_axis = torch.tensor([0.010, -0.010, 0.005], dtype=torch.float64) + 0.3 * torch.tensor(
+        [1.0, 1.0, 0.0], dtype=torch.float64
+    )
     assert torch.allclose(R @ on_axis + t, on_axis.expand_as(t), atol=1e-12)
 
 
@@ -84,7 +86,9 @@ def test_discrete_and_continuous_combined():
 
 
 def test_two_continuous_axes_concatenate():
-    info = {"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}, {"axis": [1, 0, 0], "offset": [0, 0, 0]}]}
+    info = {
+        "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}, {"axis": [1, 0, 0], "offset": [0, 0, 0]}]
+    }
     R, _ = _compare(info, 0.1)
     assert R.shape[0] == 64
 
@@ -93,7 +97,12 @@ def test_every_transform_maps_a_cylinder_onto_itself():
     # Cylinder about z, centred at z = 10 mm: continuous z symmetry plus a flip about the x axis through its centre.
     a = torch.linspace(0, 2 * math.pi, 64, dtype=torch.float64)
     rim = torch.stack([0.03 * a.cos(), 0.03 * a.sin(), torch.zeros_like(a)], -1)
-    pts = torch.cat([rim + torch.tensor([0.0, 0.0, 0.03], dtype=torch.float64), rim + torch.tensor([0.0, 0.0, -0.01], dtype=torch.float64)])
+    pts = torch.cat(
+        [
+            rim + torch.tensor([0.0, 0.0, 0.03], dtype=torch.float64),
+            rim + torch.tensor([0.0, 0.0, -0.01], dtype=torch.float64),
+        ]
+    )
     info = {"symmetries_discrete": [FLIP_X], "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 10]}]}
     R, t = symmetry_transforms(info, dtype=torch.float64)
     moved = pts @ R.transpose(1, 2) + t[:, None]  # (M, P, 3)

@@ -32,9 +32,11 @@ def _cylinder(n=90, r=0.03):
 
 def _loop_reference(R_e, t_e, R_g, t_g, pts, sym_R, sym_t, K=None):
     """BOP's definition: a loop over symmetries, max over points, min over symmetries."""
+
     def proj(X):
         uvw = X @ K[0].T
         return uvw[:, :2] / uvw[:, 2:]
+
     est = pts[0] @ R_e[0].T + t_e[0]
     errs = []
     for S, s in zip(sym_R[0], sym_t[0]):
@@ -122,8 +124,12 @@ def test_mspd_pruning_is_exact_for_large_symmetry_sets(subset, monkeypatch):
     R_s, t_s = symmetry_transforms(info, dtype=D)
     pts = torch.randn(1, 200, 3, generator=g, dtype=D) * torch.tensor([0.03, 0.03, 0.06], dtype=D)
     R_g = torch.from_numpy(Rotation.random(1, random_state=7).as_matrix())
-    for i, noise in enumerate((0.01, 0.3, 2.0)):
-        R_e = torch.from_numpy((Rotation.from_rotvec(np.array([0.3, -0.5, 0.8]) * noise) * Rotation.from_matrix(R_g[0].numpy())).as_matrix())[None]
+    for noise in (0.01, 0.3, 2.0):
+        R_e = torch.from_numpy(
+            (
+                Rotation.from_rotvec(np.array([0.3, -0.5, 0.8]) * noise) * Rotation.from_matrix(R_g[0].numpy())
+            ).as_matrix()
+        )[None]
         t_e = T + torch.randn(1, 3, generator=g, dtype=D) * 0.01
         args = (R_e, t_e, R_g, T, pts, R_s[None], t_s[None])
         ref = _loop_reference(*args, K=K)

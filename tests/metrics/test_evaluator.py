@@ -8,8 +8,8 @@ import socket
 import pytest
 import torch
 
-from pppkit.losses import pad_symmetries, symmetry_transforms
 from pppkit.lit.report import evaluator_markdown
+from pppkit.losses import pad_symmetries, symmetry_transforms
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
 
 D = torch.float64
@@ -47,20 +47,55 @@ def _data():
     pts = torch.randn(N, 63, 3, generator=g, dtype=D) * 0.03
     pts[8:] = _ring()
     symmetric = obj == 3
-    sets = [symmetry_transforms(CYL, 2 * math.pi / 63 * 0.5, dtype=D) if s else symmetry_transforms({}, dtype=D) for s in symmetric]
+    sets = [
+        symmetry_transforms(CYL, 2 * math.pi / 63 * 0.5, dtype=D) if s else symmetry_transforms({}, dtype=D)
+        for s in symmetric
+    ]
     sym_R, sym_t = pad_symmetries(sets)
     K = torch.tensor([[600.0, 0, 320], [0, 600.0, 240], [0, 0, 1]], dtype=D).expand(N, 3, 3)
     time_ms = torch.arange(N, dtype=D)
-    return dict(obj_id=obj, R_pred=R_pred, t_pred=t_pred, success=success, R_gt=R_gt, t_gt=t_gt, points=pts,
-                diameter=diameter, symmetric=symmetric, sym_R=sym_R, sym_t=sym_t, K=K, time_ms=time_ms)
+    return dict(
+        obj_id=obj,
+        R_pred=R_pred,
+        t_pred=t_pred,
+        success=success,
+        R_gt=R_gt,
+        t_gt=t_gt,
+        points=pts,
+        diameter=diameter,
+        symmetric=symmetric,
+        sym_R=sym_R,
+        sym_t=sym_t,
+        K=K,
+        time_ms=time_ms,
+    )
 
 
 def _feed(ev, data, method, batch, order=None):
     idx = torch.arange(N) if order is None else order
     for start in range(0, N, batch):
         sel = idx[start : start + batch]
-        ev.update(method, *(data[k][sel] for k in ("obj_id", "R_pred", "t_pred", "success", "R_gt", "t_gt", "points",
-                                                    "diameter", "symmetric", "sym_R", "sym_t", "K")), time_ms=data["time_ms"][sel])
+        ev.update(
+            method,
+            *(
+                data[k][sel]
+                for k in (
+                    "obj_id",
+                    "R_pred",
+                    "t_pred",
+                    "success",
+                    "R_gt",
+                    "t_gt",
+                    "points",
+                    "diameter",
+                    "symmetric",
+                    "sym_R",
+                    "sym_t",
+                    "K",
+                )
+            ),
+            time_ms=data["time_ms"][sel],
+        )
 
 
 def _normals(ev, data, batch):
@@ -127,8 +162,27 @@ def test_merged_states_equal_single_process():
     _feed(first, data, "patch", 4, order=idx[:6].repeat(1))  # samples 0..5
     for start in range(6, N, 3):
         sel = idx[start : start + 3]
-        second.update("patch", *(data[k][sel] for k in ("obj_id", "R_pred", "t_pred", "success", "R_gt", "t_gt", "points",
-                                                          "diameter", "symmetric", "sym_R", "sym_t", "K")), time_ms=data["time_ms"][sel])
+        second.update(
+            "patch",
+            *(
+                data[k][sel]
+                for k in (
+                    "obj_id",
+                    "R_pred",
+                    "t_pred",
+                    "success",
+                    "R_gt",
+                    "t_gt",
+                    "points",
+                    "diameter",
+                    "symmetric",
+                    "sym_R",
+                    "sym_t",
+                    "K",
+                )
+            ),
+            time_ms=data["time_ms"][sel],
+        )
     second.merge_state(first)  # what DDP's "cat" reduction does
     assert json.dumps(second.to_json(), sort_keys=True) == json.dumps(full.to_json(), sort_keys=True)
 
@@ -167,8 +221,21 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="method"):
         _feed(ev, data, "dlt", N)
     with pytest.raises(ValueError, match="diameter"):
-        ev.update("patch", data["obj_id"], data["R_pred"], data["t_pred"], data["success"], data["R_gt"], data["t_gt"],
-                  data["points"], data["diameter"][:3], data["symmetric"], None, None, data["K"])
+        ev.update(
+            "patch",
+            data["obj_id"],
+            data["R_pred"],
+            data["t_pred"],
+            data["success"],
+            data["R_gt"],
+            data["t_gt"],
+            data["points"],
+            data["diameter"][:3],
+            data["symmetric"],
+            None,
+            None,
+            data["K"],
+        )
     with pytest.raises(ValueError, match="methods"):
         PoseEvaluator(methods="patch")
 

@@ -100,7 +100,9 @@ def test_add_s_differentiable_and_nan_safe():
 
 def test_add_or_adds_picks_per_sample():
     R = RZ90.expand(2, 3, 3)
-    out = add_or_adds(R, T.expand(2, 3), I.expand(2, 3, 3), T.expand(2, 3), CUBE.expand(2, 8, 3), torch.tensor([True, False]))
+    out = add_or_adds(
+        R, T.expand(2, 3), I.expand(2, 3, 3), T.expand(2, 3), CUBE.expand(2, 8, 3), torch.tensor([True, False])
+    )
     assert out[0] == 0 and torch.isclose(out[1], torch.tensor(2 * A, dtype=D))
 
 
@@ -134,7 +136,9 @@ def test_rotation_error_matches_scipy_and_is_safe():
 
 
 def test_translation_error_and_5deg5cm():
-    assert torch.isclose(translation_error(T + torch.tensor([[0.03, 0.04, 0.0]], dtype=D), T), torch.tensor([0.05], dtype=D))
+    assert torch.isclose(
+        translation_error(T + torch.tensor([[0.03, 0.04, 0.0]], dtype=D), T), torch.tensor([0.05], dtype=D)
+    )
     Rp = torch.cat([_rz(math.radians(4.9)), _rz(math.radians(5.1)), I, torch.full_like(I, math.nan)])
     tp = torch.cat([T, T, T + torch.tensor([[0.0, 0.0, 0.051]], dtype=D), T])
     ok = within_deg_cm(Rp, tp, I.expand(4, 3, 3), T.expand(4, 3))

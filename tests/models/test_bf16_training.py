@@ -24,11 +24,16 @@ def batch(B: int = 4, S: int = 64, s: int = 16) -> dict[str, torch.Tensor]:
     mask = (torch.rand(B, 1, s, s, generator=g) > 0.5).float()
     K = torch.tensor([[1.4 * S, 0.0, (S - 1) / 2], [0.0, 1.4 * S, (S - 1) / 2], [0.0, 0.0, 1.0]]).expand(B, 3, 3)
     return {
-        "quad": torch.rand(B, 4, 3, S, S, generator=g), "eta": torch.full((B,), 1.5), "K_roi": K.clone(),
-        "coords2d": torch.rand(B, 2, s, s, generator=g), "extents": torch.full((B, 3), 0.1), "mask": mask,
+        "quad": torch.rand(B, 4, 3, S, S, generator=g),
+        "eta": torch.full((B,), 1.5),
+        "K_roi": K.clone(),
+        "coords2d": torch.rand(B, 2, s, s, generator=g),
+        "extents": torch.full((B, 3), 0.1),
+        "mask": mask,
         "nocs": torch.rand(B, 3, s, s, generator=g) * mask,
         "normals": nn.functional.normalize(torch.randn(B, 3, s, s, generator=g), dim=1) * mask,
-        "R_allo": R * torch.linalg.det(R).sign()[:, None, None], "site": torch.tensor([0.0, 0.0, 1.0]).expand(B, 3),
+        "R_allo": R * torch.linalg.det(R).sign()[:, None, None],
+        "site": torch.tensor([0.0, 0.0, 1.0]).expand(B, 3),
         "points": (torch.rand(B, 100, 3, generator=g) - 0.5) * 0.1,
     }
 
@@ -74,8 +79,11 @@ def test_channels_last_holds_through_training_and_checkpoints(tmp_path: Path) ->
     torch.manual_seed(0)
     net = PPPNet(**TINY, channels_last=True).train()
     outputs: list[bool] = []
-    hooks = [m.register_forward_hook(lambda m, i, o: outputs.append(o.is_contiguous(memory_format=torch.channels_last)))
-             for m in net.modules() if isinstance(m, nn.Conv2d)]
+    hooks = [
+        m.register_forward_hook(lambda m, i, o: outputs.append(o.is_contiguous(memory_format=torch.channels_last)))
+        for m in net.modules()
+        if isinstance(m, nn.Conv2d)
+    ]
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     loss_of(net, batch()).backward()
     opt.step()

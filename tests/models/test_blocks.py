@@ -62,7 +62,9 @@ def test_fusion_errors():
         encode_aolp(torch.zeros(4, 4))
 
 
-@pytest.mark.parametrize(("in_size", "out_size", "stages"), [(64, 16, 3), (128, 32, 3), (64, 32, 4), (64, 2, 0), (64, 8, 2)])
+@pytest.mark.parametrize(
+    ("in_size", "out_size", "stages"), [(64, 16, 3), (128, 32, 3), (64, 32, 4), (64, 2, 0), (64, 8, 2)]
+)
 def test_decoder_output_size_and_skip_levels(in_size, out_size, stages):
     enc = ResNetEncoder(18, 3)
     dec = SkipDecoder([enc.channels, enc.channels], in_size, out_size, width=8)

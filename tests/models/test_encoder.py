@@ -33,7 +33,9 @@ def fake_checkpoint(depth: int, seed: int = 0) -> dict[str, torch.Tensor]:
             out[name] = torch.tensor(7 + i)
         else:
             n = torch.Size(shape).numel()
-            out[name] = (torch.arange(n, dtype=torch.float32).mul_(0.618034 * (seed + 1)).remainder_(1.0) - 0.5).view(shape)
+            out[name] = (torch.arange(n, dtype=torch.float32).mul_(0.618034 * (seed + 1)).remainder_(1.0) - 0.5).view(
+                shape
+            )
     return out
 
 
@@ -83,7 +85,9 @@ def test_loaded_weights_reproduce_a_reference_stem():
     enc.load_state_dict(ckpt)
     x = torch.randn(2, 3, 32, 32)
     y = torch.nn.functional.conv2d(x, ckpt["conv1.weight"], stride=2, padding=3)
-    y = torch.nn.functional.batch_norm(y, ckpt["bn1.running_mean"], ckpt["bn1.running_var"], ckpt["bn1.weight"], ckpt["bn1.bias"])
+    y = torch.nn.functional.batch_norm(
+        y, ckpt["bn1.running_mean"], ckpt["bn1.running_var"], ckpt["bn1.weight"], ckpt["bn1.bias"]
+    )
     torch.testing.assert_close(enc(x)[0], y.relu())
 
 
@@ -91,9 +95,7 @@ def test_loaded_weights_reproduce_a_reference_stem():
 def test_pyramid_shapes_any_channel_count(in_channels):
     enc = ResNetEncoder(18, in_channels)
     feats = enc(torch.randn(2, in_channels, 96, 64))
-    assert [tuple(f.shape) for f in feats] == [
-        (2, c, 96 // s, 64 // s) for c, s in zip(enc.channels, enc.strides)
-    ]
+    assert [tuple(f.shape) for f in feats] == [(2, c, 96 // s, 64 // s) for c, s in zip(enc.channels, enc.strides)]
 
 
 @pytest.mark.parametrize("width", [16, 32])

@@ -12,8 +12,8 @@ from torch import nn
 from pppkit.lit.module import plain
 from pppkit.models import (
     INPUT_NAMES,
-    PPPNet,
     PoseGraph,
+    PPPNet,
     example_inputs,
     export_onnx,
     export_program,
@@ -115,7 +115,13 @@ def test_torch_export_round_trip(tmp_path):
 
 
 def test_export_refuses_bad_examples():
-    net = PPPNet(encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4))
+    net = PPPNet(
+        encoder_depth=18,
+        decoder_width=16,
+        in_size=32,
+        out_size=8,
+        patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4),
+    )
     inputs = example_inputs(net, batch=2)
     with pytest.raises(ValueError, match="at least 2 ROIs"):
         export_program(net, example_inputs(net, batch=1))
@@ -132,7 +138,13 @@ def test_export_refuses_bad_examples():
 
 
 def test_pose_graph_matches_predictor_path():
-    net = PPPNet(encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4)).eval()
+    net = PPPNet(
+        encoder_depth=18,
+        decoder_width=16,
+        in_size=32,
+        out_size=8,
+        patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4),
+    ).eval()
     inputs = example_inputs(net, batch=2)
     with torch.no_grad():
         outs = dict(zip(output_names(net), PoseGraph(net)(*(inputs[k] for k in INPUT_NAMES))))
@@ -142,7 +154,6 @@ def test_pose_graph_matches_predictor_path():
     torch.testing.assert_close(outs["t"], t)
     torch.testing.assert_close(outs["nocs"], ref.nocs)
     assert np.isfinite(outs["t"].numpy()).all()
-
 
 
 def test_export_command_composes_and_refuses_unknown_formats(tmp_path):
@@ -163,7 +174,10 @@ def test_export_command_writes_a_program_that_matches(tmp_path, capsys):
     net = tiny_net()
     ckpt = tmp_path / "tiny.ckpt"
     model_cfg = plain(compose("train", ["model/size=tiny"]).model)
-    torch.save({"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "hyper_parameters": {"model": model_cfg}}, ckpt)
+    torch.save(
+        {"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "hyper_parameters": {"model": model_cfg}},
+        ckpt,
+    )
     cfg = compose("export", [f"ckpt={ckpt}", "formats=[pt2]"])
     summary = run_export(cfg, tmp_path / "out")
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == summary

@@ -18,11 +18,20 @@ S, s = 32, 8
 def random_rotations(n: int, g: torch.Generator) -> torch.Tensor:
     q = torch.randn(n, 4, generator=g)
     w, x, y, z = (q / q.norm(dim=1, keepdim=True)).unbind(1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], 1).view(n, 3, 3)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
+        ],
+        1,
+    ).view(n, 3, 3)
 
 
 def make_batch(B: int, seed: int) -> dict[str, torch.Tensor]:
@@ -46,7 +55,13 @@ def make_batch(B: int, seed: int) -> dict[str, torch.Tensor]:
     # A sphere looks the same in every orientation: paint it with its NOCS so the image shows the rotation.
     albedo = 0.2 + 0.7 * nocs_full
     background = 0.2 * torch.rand(B, 3, S, S, generator=g)
-    quad = render_polarisation(torch.where(hit.bool(), normals, -rays), rays, 1.5, albedo * hit + background * (1 - hit), 0.3 * hit.expand(B, 3, S, S))
+    quad = render_polarisation(
+        torch.where(hit.bool(), normals, -rays),
+        rays,
+        1.5,
+        albedo * hit + background * (1 - hit),
+        0.3 * hit.expand(B, 3, S, S),
+    )
 
     def down(x: torch.Tensor) -> torch.Tensor:
         return torch.nn.functional.interpolate(x, size=(s, s), mode="nearest")
@@ -54,10 +69,18 @@ def make_batch(B: int, seed: int) -> dict[str, torch.Tensor]:
     roi_center = torch.full((B, 2), (S - 1) / 2)
     roi_size = torch.full((B,), float(S))
     return {
-        "quad": quad, "eta": torch.full((B,), 1.5), "K_roi": K_roi, "extents": extents,
-        "coords2d": torch.stack(torch.meshgrid(torch.linspace(0, 1, s), torch.linspace(0, 1, s), indexing="xy")).expand(B, 2, s, s),
-        "mask": down(hit), "nocs": down(nocs_full), "normals": down(normals),
-        "R_allo": egocentric_to_allocentric(R, centre), "site": site_encode(centre, K_roi, roi_center, roi_size, s),
+        "quad": quad,
+        "eta": torch.full((B,), 1.5),
+        "K_roi": K_roi,
+        "extents": extents,
+        "coords2d": torch.stack(torch.meshgrid(torch.linspace(0, 1, s), torch.linspace(0, 1, s), indexing="xy")).expand(
+            B, 2, s, s
+        ),
+        "mask": down(hit),
+        "nocs": down(nocs_full),
+        "normals": down(normals),
+        "R_allo": egocentric_to_allocentric(R, centre),
+        "site": site_encode(centre, K_roi, roi_center, roi_size, s),
         "points": (torch.rand(B, 64, 3, generator=g) - 0.5) * extents[:, None],
     }
 
@@ -69,8 +92,14 @@ def rotation_error_deg(R_pred: torch.Tensor, R_gt: torch.Tensor) -> torch.Tensor
 
 def run_overfit(variant: str, steps: int, batches: int, B: int = 4, lr: float = 2e-3) -> dict[str, float]:
     torch.manual_seed(0)
-    net = PPPNet(variant, encoder_depth=18, decoder_width=32, in_size=S, out_size=s,
-                 patch_pnp={"hidden": 64, "num_convs": 2, "fc_dims": (128, 64), "num_groups": 8})
+    net = PPPNet(
+        variant,
+        encoder_depth=18,
+        decoder_width=32,
+        in_size=S,
+        out_size=s,
+        patch_pnp={"hidden": 64, "num_convs": 2, "fc_dims": (128, 64), "num_groups": 8},
+    )
     data = [make_batch(B, seed) for seed in range(batches)]
     pose_loss, geo_loss = PoseLoss(), GeometryLoss(mask_kind="bce")
     opt = torch.optim.Adam(net.parameters(), lr=lr, fused=True)  # fused: the Adam step dominates at these sizes

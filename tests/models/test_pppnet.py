@@ -14,8 +14,13 @@ from pppkit.polar import PolarPriors, render_polarisation, view_directions
 PAPER = {"encoder_depth": 34, "decoder_width": 256, "in_size": 256, "out_size": 64}
 REDUCED = {"encoder_depth": 18, "decoder_width": 128, "in_size": 128, "out_size": 32}
 # tiny sizes for fast forward tests: same structure, small maps and a small Patch-PnP
-TINY = {"encoder_depth": 18, "decoder_width": 16, "in_size": 64, "out_size": 16,
-            "patch_pnp": {"hidden": 16, "fc_dims": (32,), "num_groups": 4}}
+TINY = {
+    "encoder_depth": 18,
+    "decoder_width": 16,
+    "in_size": 64,
+    "out_size": 16,
+    "patch_pnp": {"hidden": 16, "fc_dims": (32,), "num_groups": 4},
+}
 
 
 # ---- parameter counts, re-derived from the architecture (not read off the modules) ----
@@ -68,7 +73,10 @@ def test_parameter_counts(variant, fusion, config):
 def test_documented_parameter_counts():
     # the figures docs/models.md quotes
     with torch.device("meta"):
-        counts = {name: sum(p.numel() for p in PPPNet(**cfg).parameters()) for name, cfg in (("paper", PAPER), ("reduced", REDUCED))}
+        counts = {
+            name: sum(p.numel() for p in PPPNet(**cfg).parameters())
+            for name, cfg in (("paper", PAPER), ("reduced", REDUCED))
+        }
     assert counts == {"paper": 59_581_920, "reduced": 28_205_408}
 
 
@@ -82,6 +90,7 @@ def test_encoders_per_variant():
 
 
 # ---- forward shapes, gradients ----
+
 
 @pytest.fixture(scope="module")
 def tiny_full():
@@ -160,7 +169,9 @@ def test_rgb_variant_sees_only_the_mean_image():
     torch.testing.assert_close(a.nocs, b.nocs, atol=1e-5, rtol=1e-5)
     polar = PPPNet("polar_rgb", **TINY).eval()
     with torch.no_grad():
-        assert not torch.allclose(polar(quad, eta, coords, extents).nocs, polar(swap, eta, coords, extents).nocs, atol=1e-4)
+        assert not torch.allclose(
+            polar(quad, eta, coords, extents).nocs, polar(swap, eta, coords, extents).nocs, atol=1e-4
+        )
 
 
 def test_pnp_input_channels_follow_the_normals_head(tiny_full):
@@ -222,6 +233,7 @@ def test_mask_attention_rejects_unknown_mode():
 
 # ---- priors: perspective (K_roi) vs orthographic ----
 
+
 def sphere_scene(S=64, f=55.0, radius=1.0, depth=3.0):
     """Unit-sphere normals seen through a wide ROI camera; returns K_roi, quad, GT normals, mask, rays."""
     K = torch.tensor([[[f, 0.0, (S - 1) / 2 + 6], [0.0, f, (S - 1) / 2 - 4], [0.0, 0.0, 1.0]]], dtype=torch.float64)
@@ -231,8 +243,12 @@ def sphere_scene(S=64, f=55.0, radius=1.0, depth=3.0):
     disc = b**2 - (centre.pow(2).sum(1, keepdim=True) - radius**2)
     hit = disc > 0
     dist = b - disc.clamp_min(0).sqrt()
-    normals = torch.where(hit, (rays * dist - centre) / radius, torch.tensor([0.0, 0.0, -1.0], dtype=torch.float64).view(1, 3, 1, 1))
-    quad = render_polarisation(normals, rays, 1.5, torch.ones(1, 3, S, S, dtype=torch.float64), torch.zeros(1, 3, S, S, dtype=torch.float64))
+    normals = torch.where(
+        hit, (rays * dist - centre) / radius, torch.tensor([0.0, 0.0, -1.0], dtype=torch.float64).view(1, 3, 1, 1)
+    )
+    quad = render_polarisation(
+        normals, rays, 1.5, torch.ones(1, 3, S, S, dtype=torch.float64), torch.zeros(1, 3, S, S, dtype=torch.float64)
+    )
     return K, quad, normals, hit, rays
 
 
@@ -272,6 +288,7 @@ def test_forward_uses_k_roi(tiny_full):
 
 # ---- pose decoding ----
 
+
 def test_decode_pose_inverts_site_and_allocentric(tiny_full):
     torch.manual_seed(0)
     net = tiny_full
@@ -284,13 +301,16 @@ def test_decode_pose_inverts_site_and_allocentric(tiny_full):
     roi_size = torch.tensor([120.0, 90.0, 150.0])
     R_allo = egocentric_to_allocentric(R, t)
     site = site_encode(t, K, roi_center, roi_size, net.out_size)
-    out = PPPNetOutput(torch.zeros(B, 1, 16, 16), None, torch.zeros(B, 3, 16, 16), matrix_to_rot6d(R_allo), R_allo, site)
+    out = PPPNetOutput(
+        torch.zeros(B, 1, 16, 16), None, torch.zeros(B, 3, 16, 16), matrix_to_rot6d(R_allo), R_allo, site
+    )
     R_dec, t_dec = net.decode_pose(out, K, roi_center, roi_size)
     torch.testing.assert_close(R_dec, R, atol=1e-5, rtol=0)
     torch.testing.assert_close(t_dec, t, atol=1e-5, rtol=0)
 
 
 # ---- bf16 + channels_last inference ----
+
 
 def test_infer_matches_forward():
     torch.manual_seed(0)
@@ -345,11 +365,16 @@ def test_infer_needs_eval_mode():
 
 # ---- errors ----
 
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
-    [({"variant": "depth"}, "variant"), ({"fusion": "late"}, "fusion"),
-     ({"patch_pnp": {"in_channels": 5}}, "in_channels"), ({"out_size": 12}, "in_size"),
-     ({"pnp_grad": -0.5}, "pnp_grad")],
+    [
+        ({"variant": "depth"}, "variant"),
+        ({"fusion": "late"}, "fusion"),
+        ({"patch_pnp": {"in_channels": 5}}, "in_channels"),
+        ({"out_size": 12}, "in_size"),
+        ({"pnp_grad": -0.5}, "pnp_grad"),
+    ],
 )
 def test_bad_configuration(kwargs, match):
     with torch.device("meta"), pytest.raises(ValueError, match=match):

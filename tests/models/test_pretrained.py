@@ -15,7 +15,9 @@ _encoder_tests = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_encoder_tests)
 fake_checkpoint = _encoder_tests.fake_checkpoint  # torchvision's key list and shapes, distinct values
 
-TINY = dict(encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4))
+TINY = dict(
+    encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4)
+)
 
 
 def pppkit_resnet_as_torchvision(depth: int, seed: int) -> dict[str, torch.Tensor]:
@@ -46,7 +48,9 @@ def test_weights_land_in_every_encoder(variant, tmp_path):
         assert torch.equal(state["conv1.weight"], want)
     # without the file the encoders are randomly initialised (the test above can fail)
     fresh = PPPNet(variant=variant, **TINY)
-    assert not torch.equal(fresh.encoders[next(iter(fresh.encoders))].layer1[0].conv1.weight, pretrained["layer1.0.conv1.weight"])
+    assert not torch.equal(
+        fresh.encoders[next(iter(fresh.encoders))].layer1[0].conv1.weight, pretrained["layer1.0.conv1.weight"]
+    )
 
 
 def test_hand_made_torchvision_dict_loads_with_adapted_first_conv():
@@ -55,7 +59,9 @@ def test_hand_made_torchvision_dict_loads_with_adapted_first_conv():
     load_pretrained_encoder(enc, tv)
     assert torch.equal(enc.layer3[5].bn2.running_var, tv["layer3.5.bn2.running_var"])
     assert torch.equal(enc.layer2[0].downsample[0].weight, tv["layer2.0.downsample.0.weight"])
-    torch.testing.assert_close(enc.conv1.weight, tv["conv1.weight"].mean(1, keepdim=True).expand(-1, 16, -1, -1) * 3 / 16)
+    torch.testing.assert_close(
+        enc.conv1.weight, tv["conv1.weight"].mean(1, keepdim=True).expand(-1, 16, -1, -1) * 3 / 16
+    )
 
 
 def test_mismatches_are_named(tmp_path):
@@ -85,7 +91,10 @@ def test_checkpoint_rebuild_does_not_need_the_pretrained_file(tmp_path):
     path = tmp_path / "resnet18.pth"
     torch.save(pppkit_resnet_as_torchvision(18, seed=2), path)
     net = PPPNet(**TINY, encoder_weights=path)
-    ckpt = {"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "hyper_parameters": {"model": {**TINY, "encoder_weights": str(path)}}}
+    ckpt = {
+        "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
+        "hyper_parameters": {"model": {**TINY, "encoder_weights": str(path)}},
+    }
     path.unlink()  # another machine: the file is gone, the checkpoint has the weights
     rebuilt = net_from_checkpoint(ckpt)
     for k, v in net.state_dict().items():

@@ -56,7 +56,9 @@ def test_eta_forms_and_overrides():
     metal = dolp_specular_complex(theta, 2.75, 3.8).unsqueeze(1).expand(2, 1, 1, 3)
     s = polarisation_stokes(n, None, 1.5, torch.zeros_like(rad), rad, specular_dolp=metal)
     torch.testing.assert_close(dolp(s), metal.expand(2, 3, 1, 3))
-    s = polarisation_stokes(n, None, 1.5, rad, torch.zeros_like(rad), diffuse_dolp=torch.full((2, 1, 1, 3), 0.25, dtype=torch.float64))
+    s = polarisation_stokes(
+        n, None, 1.5, rad, torch.zeros_like(rad), diffuse_dolp=torch.full((2, 1, 1, 3), 0.25, dtype=torch.float64)
+    )
     torch.testing.assert_close(dolp(s), torch.full((2, 3, 1, 3), 0.25, dtype=torch.float64))
     with pytest.raises(ValueError, match="specular_dolp"):
         polarisation_stokes(n, None, 1.5, rad, rad, specular_dolp=torch.zeros(2, 3, 1, 3, dtype=torch.float64))
@@ -98,5 +100,7 @@ def test_gradcheck_and_finite_gradients():
     assert gradcheck(lambda nn_, r, e: render_polarisation(nn_, d, e, r, 0.5 * r), (n, rad, eta))
     edge = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
     edge = edge.T.reshape(1, 3, 1, 4).clone().requires_grad_()
-    render_polarisation(edge, None, 1.5, torch.ones(1, 1, 1, 4, dtype=torch.float64), torch.ones(1, 1, 1, 4, dtype=torch.float64)).sum().backward()
+    render_polarisation(
+        edge, None, 1.5, torch.ones(1, 1, 1, 4, dtype=torch.float64), torch.ones(1, 1, 1, 4, dtype=torch.float64)
+    ).sum().backward()
     assert torch.isfinite(edge.grad).all()

@@ -167,13 +167,25 @@ def reference_mosaic(angle_colour_values):
 
 def test_reference_layout_agrees_with_the_sensor_cell_written_out():
     # the 4×4 colour-polariser cell written out by hand: colour*1000 + angle in degrees
-    values = (np.array([1000, 2000, 3000])[None, :, None, None] + np.array([0, 45, 90, 135])[:, None, None, None])
+    values = np.array([1000, 2000, 3000])[None, :, None, None] + np.array([0, 45, 90, 135])[:, None, None, None]
     raw = reference_mosaic(np.broadcast_to(values, (4, 3, 4, 4)))
-    assert raw.tolist() == [[1090, 1045, 2090, 2045], [1135, 1000, 2135, 2000], [2090, 2045, 3090, 3045], [2135, 2000, 3135, 3000]]
+    assert raw.tolist() == [
+        [1090, 1045, 2090, 2045],
+        [1135, 1000, 2135, 2000],
+        [2090, 2045, 3090, 3045],
+        [2135, 2000, 3135, 3000],
+    ]
 
 
-CASES = [(np.uint8, 8, "low"), (np.uint8, 6, "high"), (np.uint16, 16, "low"), (np.uint16, 12, "low"),
-         (np.uint16, 12, "high"), (np.uint16, 10, "high"), (np.uint16, 10, "low")]
+CASES = [
+    (np.uint8, 8, "low"),
+    (np.uint8, 6, "high"),
+    (np.uint16, 16, "low"),
+    (np.uint16, 12, "low"),
+    (np.uint16, 12, "high"),
+    (np.uint16, 10, "high"),
+    (np.uint16, 10, "low"),
+]
 
 
 @pytest.mark.parametrize("pattern", ["mono", "rgb"])

@@ -26,7 +26,9 @@ def test_view_directions_project_back_to_their_pixels():
     torch.testing.assert_close(d.norm(dim=1), torch.ones(2, 12, 16, dtype=torch.float64))
     proj = torch.einsum("bij,bjhw->bihw", K, d)
     u, v = proj[:, 0] / proj[:, 2], proj[:, 1] / proj[:, 2]
-    vv, uu = torch.meshgrid(torch.arange(12.0, dtype=torch.float64), torch.arange(16.0, dtype=torch.float64), indexing="ij")
+    vv, uu = torch.meshgrid(
+        torch.arange(12.0, dtype=torch.float64), torch.arange(16.0, dtype=torch.float64), indexing="ij"
+    )
     torch.testing.assert_close(u, uu.expand_as(u))
     torch.testing.assert_close(v, vv.expand_as(v))
     with pytest.raises(ValueError, match=r"K must be \(B, 3, 3\)"):
@@ -60,8 +62,10 @@ def test_physical_normals_analytic(eta):
     b = 2
     theta = torch.deg2rad(torch.tensor([10.0, 40.0, 75.0], dtype=torch.float64)).view(1, 1, 3).expand(b, 2, 3)
     alpha = torch.tensor([0.2, 2.5], dtype=torch.float64).view(1, 2, 1).expand(b, 2, 3)
-    eta_map = (eta if isinstance(eta, float) else eta.double().view(b, 1, 1))
-    n_true = torch.stack([torch.cos(alpha) * torch.sin(theta), torch.sin(alpha) * torch.sin(theta), -torch.cos(theta)], 1)
+    eta_map = eta if isinstance(eta, float) else eta.double().view(b, 1, 1)
+    n_true = torch.stack(
+        [torch.cos(alpha) * torch.sin(theta), torch.sin(alpha) * torch.sin(theta), -torch.cos(theta)], 1
+    )
     n_d, _, _ = physical_normals(alpha, dolp_diffuse(theta, eta_map), eta)
     torch.testing.assert_close(n_d, n_true)
     # specular: AOLP = α − π/2 (mod π)

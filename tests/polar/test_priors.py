@@ -150,7 +150,9 @@ def test_input_errors():
 def test_channel_last_quadruplet_is_refused(channels):
     quad = torch.rand(2, 4, 3, 64, 48)
     last = quad.permute(0, 1, 3, 4, 2)[..., :channels].contiguous()  # (B, 4, H, W, C)
-    with pytest.raises(ValueError, match=r"quad must be \(B, 4, C, H, W\), got \(2, 4, 64, 48, \d\): it looks channel-last"):
+    with pytest.raises(
+        ValueError, match=r"quad must be \(B, 4, C, H, W\), got \(2, 4, 64, 48, \d\): it looks channel-last"
+    ):
         PolarPriors()(last, 1.5)
     out = PolarPriors()(last.permute(0, 1, 4, 2, 3), 1.5)  # the permutation the message names
     assert out.intensity.shape == (2, channels, 64, 48)

@@ -46,7 +46,10 @@ def test_orthographic_normals_are_the_perspective_ones_before_the_ray_rotation()
     quad, d, mask = _sphere_quad()
     persp = PolarPriors()(quad, 1.5, d)
     ortho = PolarPriors(projection="orthographic")(quad, 1.5, d)
-    for p, o in zip((persp.normals_diffuse, persp.normals_specular1, persp.normals_specular2), (ortho.normals_diffuse, ortho.normals_specular1, ortho.normals_specular2)):
+    for p, o in zip(
+        (persp.normals_diffuse, persp.normals_specular1, persp.normals_specular2),
+        (ortho.normals_diffuse, ortho.normals_specular1, ortho.normals_specular2),
+    ):
         torch.testing.assert_close(rotate_from_optical_axis(o, d), p)
     # and on the sphere the orthographic assumption costs degrees (DESIGN.md: ~8° median at a 30° field of view)
     assert _angle_deg(ortho.normals_diffuse, persp.normals_diffuse)[mask[:, 0]].median() > 5

@@ -94,7 +94,9 @@ def test_degenerate_inputs_are_undetermined():
     assert int(empty.num_informative) == 0 and not bool(empty.determined)
     # differentiable through an undetermined fit too: zero, finite gradients
     rho_g = rho.clone().requires_grad_(True)
-    (grad,) = torch.autograd.grad(estimate_refractive_index(rho_g, n, rays, torch.zeros_like(mask)).eta.nan_to_num().sum(), rho_g)
+    (grad,) = torch.autograd.grad(
+        estimate_refractive_index(rho_g, n, rays, torch.zeros_like(mask)).eta.nan_to_num().sum(), rho_g
+    )
     assert bool((grad == 0).all())
     few = torch.zeros_like(mask)
     few[..., 10, 20:30] = True  # 10 oblique pixels: below min_pixels
@@ -104,7 +106,9 @@ def test_degenerate_inputs_are_undetermined():
 def test_unpolarised_noise_is_undetermined():
     n, rays, mask = _sphere()
     light = mask.to(torch.float64).expand(1, 3, 64, 64)
-    quad = render_polarisation(n, rays, 1.5, light, torch.zeros_like(light), diffuse_dolp=torch.zeros_like(light[:, :1]))
+    quad = render_polarisation(
+        n, rays, 1.5, light, torch.zeros_like(light), diffuse_dolp=torch.zeros_like(light[:, :1])
+    )
     quad = quad + 0.004 * torch.randn(quad.shape, generator=torch.Generator().manual_seed(3), dtype=quad.dtype)
     out = PolarPriors(compile=False)(quad, eta=1.5)
     for kind in ("diffuse", "specular"):
@@ -123,7 +127,9 @@ def test_batched_equals_per_image_and_groups_pool_images():
     n, rays, mask = cat([s[0] for s in scenes]), cat([s[1] for s in scenes]), cat(masks)
     batched = estimate_refractive_index(rho, n, rays, mask, aolp=phi)
     for i in range(3):
-        one = estimate_refractive_index(rho[i : i + 1], n[i : i + 1], rays[i : i + 1], mask[i : i + 1], aolp=phi[i : i + 1])
+        one = estimate_refractive_index(
+            rho[i : i + 1], n[i : i + 1], rays[i : i + 1], mask[i : i + 1], aolp=phi[i : i + 1]
+        )
         for a, b in zip(batched, one):
             torch.testing.assert_close(a[i : i + 1], b, equal_nan=True)
     assert batched.determined.tolist() == [True, True, False]
@@ -145,7 +151,9 @@ def test_gradcheck_float64():
     n = n.clone().requires_grad_(True)
 
     def eta_of(rho, phi, n):
-        fit = estimate_refractive_index(rho, n, rays, mask, "diffuse", aolp=phi, delta=0.003, min_pixels=5, grid_size=41)
+        fit = estimate_refractive_index(
+            rho, n, rays, mask, "diffuse", aolp=phi, delta=0.003, min_pixels=5, grid_size=41
+        )
         assert bool(fit.determined)
         return fit.eta
 
@@ -213,11 +221,27 @@ def test_real_index_does_not_describe_a_metal():
     assert not bool(fit.determined) and float(fit.residual) > 0.05
     for top in (3.0, 8.0):
         wide = estimate_refractive_index(
-            out.dolp, n, rays, mask, "specular", aolp=out.aolp, eta_range=(1.0, top), max_residual=math.inf, max_std=math.inf
+            out.dolp,
+            n,
+            rays,
+            mask,
+            "specular",
+            aolp=out.aolp,
+            eta_range=(1.0, top),
+            max_residual=math.inf,
+            max_std=math.inf,
         )
         assert not bool(wide.determined) and int(wide.num_informative) > 1000
         inner = estimate_refractive_index(
-            out.dolp, n, rays, mask, "specular", aolp=out.aolp, eta_range=(1.0, top - 0.01), max_residual=math.inf, max_std=math.inf
+            out.dolp,
+            n,
+            rays,
+            mask,
+            "specular",
+            aolp=out.aolp,
+            eta_range=(1.0, top - 0.01),
+            max_residual=math.inf,
+            max_std=math.inf,
         )
         assert float(inner.residual) > float(wide.residual)  # lower still at the top: the bound
 

@@ -109,7 +109,11 @@ def test_edges_zero_negative_nan_and_clip():
 def test_gradcheck_and_finite_gradients_at_edges():
     s = _random_stokes(1, 1, 2, 2, torch.float64).requires_grad_()
     for fn in (dolp, aolp, unpolarised_intensity, stokes_from_intensities, intensities_from_stokes):
-        x = s if fn is not stokes_from_intensities else torch.rand(1, 4, 1, 2, 2, dtype=torch.float64, requires_grad=True)
+        x = (
+            s
+            if fn is not stokes_from_intensities
+            else torch.rand(1, 4, 1, 2, 2, dtype=torch.float64, requires_grad=True)
+        )
         assert gradcheck(fn, (x,))
     six = (0.0, 0.3, 0.8, 1.4, 2.0, 2.6)
     q6 = torch.rand(1, 6, 1, 2, 2, dtype=torch.float64, requires_grad=True)
@@ -120,9 +124,7 @@ def test_gradcheck_and_finite_gradients_at_edges():
     assert torch.isfinite(edge.grad).all()
 
 
-@pytest.mark.parametrize(
-    "angles", [(0.0, 0.5), (0.0, math.pi, 0.2), (0.1, 0.1, 0.1, 0.1), (0.0, float("nan"), 1.0)]
-)
+@pytest.mark.parametrize("angles", [(0.0, 0.5), (0.0, math.pi, 0.2), (0.1, 0.1, 0.1, 0.1), (0.0, float("nan"), 1.0)])
 def test_degenerate_angles_raise(angles):
     with pytest.raises(ValueError, match="angles"):
         stokes_from_intensities(torch.rand(1, len(angles), 1, 2, 2), angles)

@@ -23,9 +23,7 @@ def test_first_hits_match_float64_reference(name):
     mesh = get_object(name).mesh
     o, d = _rays_at(mesh, 4000, np.random.default_rng(0))
     ray, face, uv, dist = MeshIntersector(mesh).first_hits(o, d)
-    ref_tri, ref_ray, ref_loc = NumpyIntersector(mesh).intersects_id(
-        o, d, multiple_hits=False, return_locations=True
-    )
+    ref_tri, ref_ray, ref_loc = NumpyIntersector(mesh).intersects_id(o, d, multiple_hits=False, return_locations=True)
     assert 500 < len(ref_ray) < 3900  # the set has hits and misses
     hit = np.zeros(len(o), bool)
     hit[ray] = True

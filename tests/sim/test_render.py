@@ -41,14 +41,10 @@ def _backproject(frame):
 @pytest.mark.parametrize("name", ["teapot", "fork", "bottle"])
 def test_nocs_backprojection_matches_depth(name):
     obj = get_object(name)
-    frame = render_frame(
-        obj, seed=5, camera=SMALL, config=SceneConfig(num_clutter=(2, 2))
-    )
+    frame = render_frame(obj, seed=5, camera=SMALL, config=SceneConfig(num_clutter=(2, 2)))
     m = frame.mask_visib
     assert m.sum() > 100
-    model = (frame.nocs[:, m].T.astype(np.float64) - 0.5) * obj.extents.astype(
-        np.float64
-    )
+    model = (frame.nocs[:, m].T.astype(np.float64) - 0.5) * obj.extents.astype(np.float64)
     cam = model @ frame.R.T + frame.t
     pts = _backproject(frame)[:, m].T
     err = np.linalg.norm(cam - pts, axis=1)
@@ -85,26 +81,18 @@ def test_masks_agree_with_depth_and_independent_raycast():
     # a scene whose target is partly occluded by clutter
     frame = next(
         f
-        for f in (
-            render_frame(obj, seed=s, camera=SMALL, config=config) for s in range(20)
-        )
+        for f in (render_frame(obj, seed=s, camera=SMALL, config=config) for s in range(20))
         if 0.3 <= f.visib_fract < 0.97
     )
     assert (frame.mask_visib <= frame.mask).all()
     # independent full-image cast of the target alone (trimesh's own location query) gives the full mask
     rays = pixel_rays(SMALL).reshape(-1, 3)
     mesh = obj.mesh.copy()
-    mesh.apply_transform(
-        np.vstack([np.hstack([frame.R, frame.t[:, None]]), [0, 0, 0, 1]])
-    )
-    locs, idx, _ = mesh.ray.intersects_location(
-        np.zeros_like(rays), rays, multiple_hits=False
-    )
+    mesh.apply_transform(np.vstack([np.hstack([frame.R, frame.t[:, None]]), [0, 0, 0, 1]]))
+    locs, idx, _ = mesh.ray.intersects_location(np.zeros_like(rays), rays, multiple_hits=False)
     full = np.zeros(len(rays), bool)
     full[idx] = True
-    assert (
-        full.reshape(frame.mask.shape) != frame.mask
-    ).sum() <= 2  # float32 Embree edge rays
+    assert (full.reshape(frame.mask.shape) != frame.mask).sum() <= 2  # float32 Embree edge rays
     # visible target pixels: the scene depth is the target's depth; occluded ones: something closer
     z_target = np.full(len(rays), np.inf)
     z_target[idx] = locs[:, 2]
@@ -125,9 +113,7 @@ def test_masks_agree_with_depth_and_independent_raycast():
     ]
     assert frame.px_count_visib == frame.mask_visib.sum()
     assert frame.visib_fract == pytest.approx(frame.mask_visib.sum() / frame.mask.sum())
-    assert (
-        frame.visib_fract >= 0.3
-    )  # occluding clutter is removed below min_visib_fract
+    assert frame.visib_fract >= 0.3  # occluding clutter is removed below min_visib_fract
 
 
 def test_seed_determinism():
@@ -143,9 +129,7 @@ def test_seed_determinism():
 
 
 def test_cast_rays_analytic_box():
-    body = Body(
-        trimesh.creation.box((0.2, 0.2, 0.2)), np.eye(3), np.array([0.05, 0.0, 1.0])
-    )
+    body = Body(trimesh.creation.box((0.2, 0.2, 0.2)), np.eye(3), np.array([0.05, 0.0, 1.0]))
     d = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [1.0, 0.0, 0.0]])
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     hits = cast_rays(body, np.zeros((3, 3)), d)
@@ -166,9 +150,7 @@ def test_fresnel_helpers():
         fresnel_reflectance(np.array([1.0]), complex(2.76, 3.84)),
         ((2.76 - 1) ** 2 + 3.84**2) / ((2.76 + 1) ** 2 + 3.84**2),
     )
-    assert np.allclose(
-        fresnel_reflectance(np.array([0.05]), 1 / 1.5), 1.0
-    )  # total internal reflection
+    assert np.allclose(fresnel_reflectance(np.array([0.05]), 1 / 1.5), 1.0)  # total internal reflection
 
 
 # ---------------------------------------------------------------- physics with the priors
@@ -182,9 +164,7 @@ class _Priors:
         H, W = frame.depth.shape
         vd = view_directions(torch.from_numpy(frame.K).float()[None], H, W)
         self.res = PolarPriors()(torch.from_numpy(frame.quad)[None], eta, vd)
-        local = lambda n: rotate_to_optical_axis(
-            torch.as_tensor(n, dtype=torch.float32)[None], vd
-        )[0].numpy()
+        local = lambda n: rotate_to_optical_axis(torch.as_tensor(n, dtype=torch.float32)[None], vd)[0].numpy()
         self.gt = local(frame.normals)
         self.nd = local(self.res.normals_diffuse[0])
         self.ns = [
@@ -194,24 +174,14 @@ class _Priors:
         self.zenith = np.degrees(np.arccos(np.clip(-self.gt[2], 0, 1)))
 
     def err_d(self):
-        return np.minimum(
-            angle_deg(self.nd, self.gt), angle_deg(flip_azimuth(self.nd), self.gt)
-        )
+        return np.minimum(angle_deg(self.nd, self.gt), angle_deg(flip_azimuth(self.nd), self.gt))
 
     def err_s(self):
-        return np.minimum.reduce(
-            [
-                angle_deg(f(c), self.gt)
-                for c in self.ns
-                for f in (lambda x: x, flip_azimuth)
-            ]
-        )
+        return np.minimum.reduce([angle_deg(f(c), self.gt) for c in self.ns for f in (lambda x: x, flip_azimuth)])
 
     def err_azimuth_s(self):
         az = lambda n: np.arctan2(n[1], n[0])
-        return np.degrees(
-            np.abs((az(self.ns[0]) - az(self.gt) + np.pi / 2) % np.pi - np.pi / 2)
-        )
+        return np.degrees(np.abs((az(self.ns[0]) - az(self.gt) + np.pi / 2) % np.pi - np.pi / 2))
 
 
 SPHERE_POSE = (np.eye(3), np.array([0.0, 0.0, 0.3]))
@@ -228,16 +198,12 @@ def _diffuse_dominant(frame, eta):
 
 def test_render_then_priors_exact_without_noise(sphere_path):
     """Conventions: a purely diffuse (or real-index specular) render inverts to the true normal."""
-    diffuse = object_from_mesh(
-        sphere_path, "sphere", Material("diffuse", eta=1.5, specular=0.0)
-    )
+    diffuse = object_from_mesh(sphere_path, "sphere", Material("diffuse", eta=1.5, specular=0.0))
     f = render_frame(diffuse, seed=0, camera=SMALL, config=CLEAN, pose=SPHERE_POSE)
     pr = _Priors(f, 1.5)
     sel = f.mask_visib & (pr.zenith > 5)
     assert np.median(pr.err_d()[sel]) < 0.1
-    metal = object_from_mesh(
-        sphere_path, "sphere", Material("metal", eta=2.75, ior=2.75)
-    )
+    metal = object_from_mesh(sphere_path, "sphere", Material("metal", eta=2.75, ior=2.75))
     f = render_frame(
         metal,
         seed=0,
@@ -247,18 +213,14 @@ def test_render_then_priors_exact_without_noise(sphere_path):
         return_components=True,
     )
     pr = _Priors(f, 2.75)
-    sel = (
-        f.mask_visib & (pr.zenith > 5) & (f.components["specular_dolp"] < 0.9)
-    )  # away from Brewster's flat top
+    sel = f.mask_visib & (pr.zenith > 5) & (f.components["specular_dolp"] < 0.9)  # away from Brewster's flat top
     assert np.median(pr.err_s()[sel]) < 0.1
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_diffuse_priors_match_where_diffuse_dominates(sphere_path, seed):
     """Noisy 8-bit render with a specular lobe: n_d is right where the polarised diffuse part dominates."""
-    plastic = object_from_mesh(
-        sphere_path, "sphere", Material("diffuse", eta=1.5, specular=0.3, roughness=0.1)
-    )
+    plastic = object_from_mesh(sphere_path, "sphere", Material("diffuse", eta=1.5, specular=0.3, roughness=0.1))
     f = render_frame(
         plastic,
         seed=seed,
@@ -280,9 +242,7 @@ def test_diffuse_priors_match_where_diffuse_dominates(sphere_path, seed):
 @pytest.mark.parametrize("seed", [0, 1])
 def test_zoo_diffuse_priors(small_camera, seed):
     """Same check on the zoo teapot (glossy ceramic) in cluttered scenes."""
-    f = render_frame(
-        "teapot", seed=seed, camera=small_camera.scaled(1.5), return_components=True
-    )
+    f = render_frame("teapot", seed=seed, camera=small_camera.scaled(1.5), return_components=True)
     pr, _, _, dom = _diffuse_dominant(f, 1.54)
     assert dom.sum() > 300
     assert np.median(pr.err_d()[dom]) < 12.0
@@ -290,9 +250,7 @@ def test_zoo_diffuse_priors(small_camera, seed):
 
 def test_metal_specular_priors(sphere_path):
     """Stainless steel rendered with its complex index; the priors use the paper's real 2.75."""
-    steel = object_from_mesh(
-        sphere_path, "sphere", Material("metal", eta=2.75, ior=complex(2.76, 3.84))
-    )
+    steel = object_from_mesh(sphere_path, "sphere", Material("metal", eta=2.75, ior=complex(2.76, 3.84)))
     f = render_frame(
         steel,
         seed=0,
@@ -303,18 +261,14 @@ def test_metal_specular_priors(sphere_path):
     pr = _Priors(f, 2.75)
     sel = f.mask_visib & (pr.zenith > 20)
     assert np.median(pr.err_azimuth_s()[sel]) < 3.0  # azimuth from AOLP - 90 deg
-    assert (
-        np.median(pr.err_s()[sel]) < 20.0
-    )  # zenith: model mismatch (complex vs real index)
+    assert np.median(pr.err_s()[sel]) < 20.0  # zenith: model mismatch (complex vs real index)
     assert np.median(pr.err_d()[sel]) > 40.0  # the diffuse prior is wrong on metal
 
 
 @pytest.mark.parametrize("name", ["fork", "knife", "bottle"])
 def test_dolp_margin_over_background(name):
     f = render_frame(name, seed=6, camera=SMALL.scaled(1.5))
-    rho = (
-        dolp(stokes_from_intensities(torch.from_numpy(f.quad)[None]))[0].mean(0).numpy()
-    )
+    rho = dolp(stokes_from_intensities(torch.from_numpy(f.quad)[None]))[0].mean(0).numpy()
     obj_rho = np.median(rho[f.mask_visib])
     bg_rho = np.median(rho[~f.mask])
     assert obj_rho > 2.0 * bg_rho and obj_rho - bg_rho > 0.03, (obj_rho, bg_rho)

@@ -102,10 +102,7 @@ def test_symmetries_and_materials():
     from scipy.spatial import cKDTree
 
     assert np.median(cKDTree(pts).query(moved)[0]) < 0.004
-    assert (
-        get_object("fork").material.kind == "metal"
-        and get_object("fork").material.render_ior.imag > 0
-    )
+    assert get_object("fork").material.kind == "metal" and get_object("fork").material.render_ior.imag > 0
     assert get_object("bottle").material.kind == "transparent"
     assert get_object("cup").material.texture is not None
 
@@ -136,9 +133,7 @@ def test_object_from_mesh_units_and_errors(tmp_path):
     trimesh.creation.box((2.0, 4.0, 6.0)).export(path)
     obj = object_from_mesh(path, "box", {"kind": "diffuse", "eta": 1.4}, unit="cm")
     assert np.allclose(obj.extents, [0.02, 0.04, 0.06])
-    assert math.isclose(
-        obj.diameter, math.sqrt(0.02**2 + 0.04**2 + 0.06**2), rel_tol=1e-6
-    )
+    assert math.isclose(obj.diameter, math.sqrt(0.02**2 + 0.04**2 + 0.06**2), rel_tol=1e-6)
     with pytest.raises(ValueError, match="unit"):
         object_from_mesh(path, "box", {"kind": "diffuse", "eta": 1.4}, unit="furlong")
     with pytest.raises(FileNotFoundError, match="nope.ply"):

@@ -12,15 +12,29 @@ from pppkit.study.timing import timing_summary
 
 STUDY = {"name": "fab", "objects": ["cup", "fork"], "variants": {"rgb": ["model=rgb"], "full": []}, "seeds": [0, 1, 2]}
 # (object, variant) -> Patch-PnP ADD(-S)@0.1d of seeds 0, 1, 2 (None: the run did not finish)
-PATCH = {("cup", "rgb"): [0.50, 0.60, 0.70], ("cup", "full"): [0.80, 0.90, None], ("fork", "rgb"): [0.10, 0.30, 0.20], ("fork", "full"): [0.55, None, None]}
+PATCH = {
+    ("cup", "rgb"): [0.50, 0.60, 0.70],
+    ("cup", "full"): [0.80, 0.90, None],
+    ("fork", "rgb"): [0.10, 0.30, 0.20],
+    ("fork", "full"): [0.55, None, None],
+}
 
 
 def _fabricate(study_dir, obj, variant, seed, patch):
     run = study_dir / "runs" / f"{obj}-{variant}-s{seed}"
     (run / "eval").mkdir(parents=True)
-    normals = {"mean": 10.0 + seed, "median": 8.0 + 2 * seed, "pct_11_25": 60.0 - seed, "pixels": 100} if variant == "full" else {"mean": float("nan"), "median": float("nan"), "pct_11_25": float("nan"), "pixels": 0}
-    report = {"summary": {"patch": {"add_s@0.1d": patch, "add_s@0.05d": patch / 2, "re_median": 5.0, "te_median": 0.01},
-                          "ransac": {"add_s@0.1d": patch - 0.05, "add_s@0.05d": 0.1, "re_median": 6.0, "te_median": 0.02}, "normals": normals}}
+    normals = (
+        {"mean": 10.0 + seed, "median": 8.0 + 2 * seed, "pct_11_25": 60.0 - seed, "pixels": 100}
+        if variant == "full"
+        else {"mean": float("nan"), "median": float("nan"), "pct_11_25": float("nan"), "pixels": 0}
+    )
+    report = {
+        "summary": {
+            "patch": {"add_s@0.1d": patch, "add_s@0.05d": patch / 2, "re_median": 5.0, "te_median": 0.01},
+            "ransac": {"add_s@0.1d": patch - 0.05, "add_s@0.05d": 0.1, "re_median": 6.0, "te_median": 0.02},
+            "normals": normals,
+        }
+    }
     (run / "eval" / "report.json").write_text(json.dumps(report))
     timing = timing_summary([{"start_step": 0, "end_step": 100, "wall_s": 50.0 + seed, "val_s": 10.0, "samples": 1600}])
     (run / "run.json").write_text(json.dumps({"global_step": 100, "timing": timing, "report": "eval/report.json"}))
@@ -90,7 +104,10 @@ def test_spread_and_cells_edge_cases():
 
 
 def test_timing_summary_sums_segments():
-    segments = [{"start_step": 0, "end_step": 40, "wall_s": 30.0, "val_s": 5.0, "samples": 640}, {"start_step": 50, "end_step": 100, "wall_s": 40.0, "val_s": 10.0, "samples": 800}]
+    segments = [
+        {"start_step": 0, "end_step": 40, "wall_s": 30.0, "val_s": 5.0, "samples": 640},
+        {"start_step": 50, "end_step": 100, "wall_s": 40.0, "val_s": 10.0, "samples": 800},
+    ]
     s = timing_summary(segments)
     assert (s["steps"], s["wall_s"], s["val_s"], s["samples"], s["segments"]) == (90, 70.0, 15.0, 1440, 2)
     assert s["samples_per_s"] == pytest.approx(1440 / 55.0)

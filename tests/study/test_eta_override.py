@@ -12,21 +12,44 @@ from pppkit.lit.data import build_datamodule, object_info
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("eta")
-    write_dataset(root, ["can", "fork"], num_frames=6, camera=DEFAULT_CAMERA.scaled(0.2), split=0.5, val_fraction=0.5, write_depth=False, progress=False)
+    write_dataset(
+        root,
+        ["can", "fork"],
+        num_frames=6,
+        camera=DEFAULT_CAMERA.scaled(0.2),
+        split=0.5,
+        val_fraction=0.5,
+        write_depth=False,
+        progress=False,
+    )
     return root
 
 
 def _etas(dm: PolarDataModule) -> dict[str, set[float]]:
     """The eta of every sample of each split, and of the object facts a checkpoint stores."""
     out = {}
-    for name, loader in (("train", dm.train_dataloader()), ("val", dm.val_dataloader()), ("test", dm.test_dataloader())):
+    for name, loader in (
+        ("train", dm.train_dataloader()),
+        ("val", dm.val_dataloader()),
+        ("test", dm.test_dataloader()),
+    ):
         out[name] = {round(float(e), 6) for batch in loader for e in batch["eta"]}
     out["objects"] = {round(float(o["eta"]), 6) for o in object_info(dm)}
     return out
 
 
 def _module(root, **kwargs) -> PolarDataModule:
-    return PolarDataModule(str(root), ["can", "fork"], in_size=32, out_size=8, batch_size=2, num_workers=0, num_points=50, cache_bytes=0, **kwargs)
+    return PolarDataModule(
+        str(root),
+        ["can", "fork"],
+        in_size=32,
+        out_size=8,
+        batch_size=2,
+        num_workers=0,
+        num_points=50,
+        cache_bytes=0,
+        **kwargs,
+    )
 
 
 def test_every_split_gets_the_override(dataset):

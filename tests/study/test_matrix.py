@@ -21,7 +21,14 @@ def test_expansion_order_names_and_overrides():
     study = {"objects": ["cup", "fork"], "variants": {"rgb": ["model=rgb"], "full": None}, "seeds": [0, 3]}
     runs = expand_study(study)
     assert [r.name for r in runs] == [
-        "cup-rgb-s0", "cup-rgb-s3", "cup-full-s0", "cup-full-s3", "fork-rgb-s0", "fork-rgb-s3", "fork-full-s0", "fork-full-s3",
+        "cup-rgb-s0",
+        "cup-rgb-s3",
+        "cup-full-s0",
+        "cup-full-s3",
+        "fork-rgb-s0",
+        "fork-rgb-s3",
+        "fork-full-s0",
+        "fork-full-s3",
     ]
     assert runs[1] == StudyRun("cup", "rgb", 3, ("model=rgb",)) and runs[2].overrides == ()
     assert study_runs(study) == ",".join(r.name for r in runs)
@@ -50,7 +57,9 @@ def test_presets_declare_the_issue_matrix():
     assert len(core) == 16 and {r.object for r in core} == {"cup", "fork", "knife", "bottle"}
     assert {r.variant for r in core} == {"rgb", "full"} and {r.seed for r in core} == {0, 1}
     extended = expand_study(_study("extended").study)
-    assert len(extended) == 10 and {r.object for r in extended} == {"fork", "bottle"} and {r.seed for r in extended} == {0}
+    assert (
+        len(extended) == 10 and {r.object for r in extended} == {"fork", "bottle"} and {r.seed for r in extended} == {0}
+    )
     assert {r.variant for r in extended} == {"polar_rgb", "polar_rgb_normals", "concat", "orthographic", "eta15"}
     tiny = _study("tiny")
     assert len(expand_study(tiny.study)) == 2
@@ -62,8 +71,14 @@ def test_train_overrides_order_merge_and_clash():
     study = {"recipes": {"demo": ["model/size=small", "trainer.max_steps=1500"]}, "overrides": ["data.num_workers=0"]}
     run = StudyRun("fork", "concat", 1, ("model=concat",))
     assert train_overrides(run, study, "demo", ["trainer.max_steps=3", "trainer=ddp"]) == [
-        "experiment=demo", "model/size=small", "data.num_workers=0", "trainer.max_steps=3", "trainer=ddp",
-        "model=concat", "data.objects=[fork]", "seed=1",
+        "experiment=demo",
+        "model/size=small",
+        "data.num_workers=0",
+        "trainer.max_steps=3",
+        "trainer=ddp",
+        "model=concat",
+        "data.objects=[fork]",
+        "seed=1",
     ]
     with pytest.raises(ValueError, match="recipe for experiment=paper"):
         train_overrides(run, study, "paper")
@@ -75,7 +90,16 @@ def test_train_overrides_order_merge_and_clash():
 
 
 def test_command_line_keeps_train_keys_only_and_find_run():
-    task = ["study=core", "+study.x=1", "run=cup-rgb-s0", "aggregate_only=false", "experiment=paper", "trainer=ddp", "model/size=cpu", "data.num_workers=4"]
+    task = [
+        "study=core",
+        "+study.x=1",
+        "run=cup-rgb-s0",
+        "aggregate_only=false",
+        "experiment=paper",
+        "trainer=ddp",
+        "model/size=cpu",
+        "data.num_workers=4",
+    ]
     assert command_line_train_overrides(task) == ["trainer=ddp", "model/size=cpu", "data.num_workers=4"]
     study = _study("core").study
     assert find_run(study, "knife-full-s1") == StudyRun("knife", "full", 1, ())
@@ -91,17 +115,40 @@ def _run_config(study_name: str, run_name: str, experiment: str, *command_line: 
 
 def test_cpu_and_paper_recipes_compose_what_they_say():
     cpu = _run_config("core", "fork-rgb-s1", "demo")
-    assert (cpu.model.variant, cpu.model.in_size, cpu.model.encoder_depth, cpu.model.encoder_width) == ("rgb", 64, 18, 32)
+    assert (cpu.model.variant, cpu.model.in_size, cpu.model.encoder_depth, cpu.model.encoder_width) == (
+        "rgb",
+        64,
+        18,
+        32,
+    )
     assert (cpu.trainer.max_steps, cpu.data.batch_size, cpu.seed, list(cpu.data.objects)) == (1500, 16, 1, ["fork"])
-    assert (cpu.data.render.split, cpu.data.name, cpu.optim._target_, cpu.teacher.steps) == (0.1, "study_cpu", "torch.optim.AdamW", 300)
+    assert (cpu.data.render.split, cpu.data.name, cpu.optim._target_, cpu.teacher.steps) == (
+        0.1,
+        "study_cpu",
+        "torch.optim.AdamW",
+        300,
+    )
     paper = _run_config("core", "fork-full-s0", "paper")
-    assert (paper.model.variant, paper.model.in_size, paper.model.encoder_depth, paper.trainer.accelerator) == ("full", 256, 34, "gpu")
-    assert (paper.trainer.max_epochs, paper.optim._target_, paper.data.name, paper.data.render.split) == (200, "torch.optim.Adam", "study_paper", 0.1)
+    assert (paper.model.variant, paper.model.in_size, paper.model.encoder_depth, paper.trainer.accelerator) == (
+        "full",
+        256,
+        34,
+        "gpu",
+    )
+    assert (paper.trainer.max_epochs, paper.optim._target_, paper.data.name, paper.data.render.split) == (
+        200,
+        "torch.optim.Adam",
+        "study_paper",
+        0.1,
+    )
     # the same data for every variant and seed of an object
     for run in ("fork-full-s0", "fork-rgb-s1"):
         assert _run_config("core", run, "demo").data == cpu.data
     ortho = _run_config("extended", "bottle-orthographic-s0", "demo")
-    assert ortho.model.priors.projection == "orthographic" and ortho.data == _run_config("core", "bottle-full-s0", "demo").data
+    assert (
+        ortho.model.priors.projection == "orthographic"
+        and ortho.data == _run_config("core", "bottle-full-s0", "demo").data
+    )
     eta = _run_config("extended", "fork-eta15-s0", "demo")
     assert eta.data.etas == 1.5 and eta.model.variant == "full"
     assert _run_config("extended", "fork-concat-s0", "demo").model.fusion == "concat"

@@ -80,14 +80,19 @@ def test_the_killed_run_resumed_from_its_last_checkpoint(study):
     assert killed["resumed"] is True and fresh["resumed"] is False
     segments = json.loads((folder / "runs" / "can-full-s0" / "timing.json").read_text())
     assert [(s["start_step"], s["end_step"]) for s in segments] == [(1, 2)]  # step 1 came from last.ckpt
-    assert [(s["start_step"], s["end_step"]) for s in json.loads((folder / "runs" / "can-rgb-s0" / "timing.json").read_text())] == [(0, 2)]
+    assert [
+        (s["start_step"], s["end_step"])
+        for s in json.loads((folder / "runs" / "can-rgb-s0" / "timing.json").read_text())
+    ] == [(0, 2)]
     assert killed["timing"]["steps"] == 1 and fresh["timing"]["steps"] == 2 and fresh["timing"]["samples"] >= 2
 
 
 def test_finished_runs_are_skipped(study):
     folder, before, after = study
     assert set(before) == {"can-rgb-s0", "can-full-s0"} and after == before  # run.json not rewritten
-    assert "hydra/launcher: basic" in (folder / "runs" / "can-rgb-s0" / ".hydra" / "hydra.yaml").read_text()  # the second call's
+    assert (
+        "hydra/launcher: basic" in (folder / "runs" / "can-rgb-s0" / ".hydra" / "hydra.yaml").read_text()
+    )  # the second call's
 
 
 def test_aggregate_only_marks_missing_runs(study, monkeypatch):
