@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -30,6 +29,7 @@ from omegaconf import OmegaConf
 
 import pppkit
 from pppkit.data import PolarDataModule
+from pppkit.lit.schedules import warmup_cosine
 from pppkit.losses import PoseLoss
 from pppkit.metrics import rotation_error
 from pppkit.pnp import PatchPnP
@@ -66,16 +66,6 @@ def head_input(rois: Mapping[str, torch.Tensor]) -> torch.Tensor:
     return torch.cat([rois["nocs"], rois["normals"], rois["coords2d"]], dim=1)
 
 
-def warmup_cosine(steps: int, warmup: int = 50) -> Any:
-    def factor(step: int) -> float:
-        if step < warmup:
-            return (step + 1) / warmup
-        progress = (step - warmup) / max(1, steps - warmup)
-        return 0.01 + 0.99 * 0.5 * (1.0 + math.cos(math.pi * progress))
-
-    return factor
-
-
 def train_head(
     train: Mapping[str, torch.Tensor],
     held: Mapping[str, torch.Tensor],
@@ -90,7 +80,7 @@ def train_head(
     head = PatchPnP(in_channels=8, in_size=SMALL["out_size"], **{**SMALL["patch_pnp"], **head_kwargs})
     loss_fn = PoseLoss(**loss_kwargs)
     opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-2)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, warmup_cosine(steps))
+    sched = warmup_cosine(opt, steps, warmup_steps=50, min_factor=0.01)
     draw = torch.Generator().manual_seed(seed)
     n = train["nocs"].shape[0]
     curve: list[float] = []

@@ -21,7 +21,7 @@ model:
   patch_pnp: {hidden: 128, fc_dims: [512, 256], num_groups: 32}   # the small size's head is 64 / [256, 128]
   pnp_grad: 0.3333333           # with loss.pose.w_rot=3: the trunk gets the pose gradient of w_rot=1
 loss:
-  pose: {w_rot: 3.0}            # the head learns the rotation ~2x faster (14 -> 7 deg in 600 steps on ground-truth maps)
+  pose: {w_rot: 3.0}            # with the wider head: 18 -> 7 deg in 600 steps on ground-truth maps (benchmarks/patch_pnp_head.py)
 teacher:
   steps: 300                    # Patch-PnP learns the pose mapping from ground truth while the decoder learns the maps
 lr_factors:
