@@ -6,6 +6,8 @@ import csv
 import math
 from pathlib import Path
 
+from pppkit.lit.pictures import save_figure
+
 __all__ = ["plot_learning_curve", "read_metric_series"]
 
 
@@ -100,8 +102,4 @@ def plot_learning_curve(
     ax.set_title(title or f"{train_key} and {val_key}")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out_png)

@@ -13,6 +13,7 @@ import torch
 from torch import Tensor
 
 __all__ = [
+    "save_figure",
     "SHEET_COLOUR_BARS",
     "box_corners",
     "draw_box_overlay",
@@ -198,11 +199,16 @@ def grid_figure(
     return fig
 
 
-def _save_figure(fig: Any, path: Path) -> Path:
+def save_figure(fig: Any, path: str | Path, dpi: float | str = "figure") -> Path:
+    """Write a matplotlib figure to ``path`` (parent folders created), close it and return the path.
+
+    ``dpi="figure"`` keeps the figure's own resolution (matplotlib's default).
+    """
     import matplotlib.pyplot as plt
 
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -229,7 +235,7 @@ def save_overlays(
     labels = list(labels) if labels is not None else [""] * len(images)
     rows = [list(images[i : i + cols]) for i in range(0, len(images), cols)]
     titles = [labels[i : i + cols] for i in range(0, len(images), cols)]
-    return _save_figure(grid_figure(rows, tile_titles=titles), Path(path))
+    return save_figure(grid_figure(rows, tile_titles=titles), path, dpi=110)
 
 
 SHEET_COLUMNS = (
@@ -250,4 +256,6 @@ SHEET_COLOUR_BARS: SheetColourBars = {1: ("viridis", 0.0, 1.0, "DOLP"), 2: ("hsv
 def save_sheet(path: str | Path, rows: Sequence[Sequence[np.ndarray]], labels: Sequence[str] | None = None) -> Path:
     """Save the input / priors / predicted vs GT normals and NOCS sheet (columns :data:`SHEET_COLUMNS`,
     colour bars :data:`SHEET_COLOUR_BARS`)."""
-    return _save_figure(grid_figure(rows, SHEET_COLUMNS, row_labels=labels, colour_bars=SHEET_COLOUR_BARS), Path(path))
+    return save_figure(
+        grid_figure(rows, SHEET_COLUMNS, row_labels=labels, colour_bars=SHEET_COLOUR_BARS), path, dpi=110
+    )

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from pppkit.lit.curves import _smooth, read_metric_series
+from pppkit.lit.pictures import save_figure
 from pppkit.study.matrix import StudyRun
 
 __all__ = ["plot_study_bars", "plot_study_curves"]
@@ -65,11 +66,7 @@ def plot_study_bars(summary: Mapping[str, Any], out_png: str | Path) -> Path:
     axes[0].legend(fontsize=8, title="variant")
     fig.suptitle("mean over seeds; error bars: standard deviation over seeds; dots: the seeds", fontsize=8)
     fig.tight_layout()
-    out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out_png)
 
 
 def plot_study_curves(
@@ -128,8 +125,4 @@ def plot_study_curves(
     if axes[0, 0].lines:
         axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
-    out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out_png)
