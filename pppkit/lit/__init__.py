@@ -25,6 +25,7 @@ _EXPORTS = {
     "evaluate": "pppkit.lit.evaluation",
     "write_report": "pppkit.lit.report",
     "Predictor": "pppkit.lit.predictor",
+    "RawImageOptions": "pppkit.lit.predictor",
     "image_to_quad": "pppkit.lit.predictor",
     "CheckpointError": "pppkit.lit.checkpoint",
     "load_checkpoint": "pppkit.lit.checkpoint",

@@ -68,6 +68,55 @@ def _degrees(value: float | None) -> str:
     return "–" if value is None else f"{value:.1f}°"
 
 
+def _demo_markdown(cfg: Any, before: Any, trained: Any, timings: dict[str, float], pictures: dict[str, str]) -> str:
+    """``demo.md``: the run's data, recipe, model and timings, the comparison table and the files.
+
+    Args:
+        cfg: the composed training config.
+        before: the untrained network's :class:`~pppkit.lit.EvalResult`.
+        trained: the training run's result (its ``eval`` is the trained network's ``EvalResult``).
+        timings: seconds per stage (``render_s``, ``eval_untrained_s``, ``train_and_eval_s``, ``total_s``).
+        pictures: picture name → path.
+    """
+    after = trained.eval
+    methods = list(cfg.pnp.methods)
+    table = comparison_table(before.report, after.report, methods)
+    primary = str(cfg.pnp.primary)
+    summary_primary = after.report["summary"][primary]
+    scene = dict(cfg.data.render.get("config") or {})
+    return "\n".join(
+        [
+            "# pppkit demo: PPP-Net trained on the CPU",
+            "",
+            f"- objects: {list(cfg.data.objects)}, {cfg.data.render.num_frames} rendered frames "
+            f"({cfg.data.render.split:.0%} for training, {cfg.data.val_fraction:.0%} of those for validation), "
+            f"poses: {scene.get('rotation', 'uniform')}, {len(before.result.poses[primary]['obj_id'])} test ROIs",
+            f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
+            f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}, "
+            f"lr factors {dict(cfg.get('lr_factors') or {})}, Patch-PnP teacher steps {cfg.get('teacher', {}).get('steps', 0)}, "
+            f"loss weights {dict(cfg.loss.pose)} / {dict(cfg.loss.geometry)}",
+            f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
+            f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth} of width {cfg.model.get('encoder_width', 64)}, "
+            f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder_width}, "
+            f"mask attention {cfg.model.get('mask_attention', 'none')}, Patch-PnP {dict(cfg.model.get('patch_pnp') or {})}, "
+            f"gradient into the maps x{cfg.model.get('pnp_grad', 1.0):.3g}",
+            f"- time: render {timings['render_s']:.0f} s, untrained eval {timings['eval_untrained_s']:.0f} s, "
+            f"train + eval {timings['train_and_eval_s']:.0f} s, total {timings['total_s']:.0f} s",
+            "",
+            table,
+            "",
+            f"{primary} ADD(-S) recall at 0.1 d: untrained {100 * (before.score or 0):.1f} % → trained {100 * (after.score or 0):.1f} %; "
+            f"median rotation error {_degrees(summary_primary.get('re_median'))}",
+            "",
+            f"- trained report: {after.files['report_md']}",
+            f"- untrained report: {before.files['report_md']}",
+            *(f"- {k}: {v}" for k, v in pictures.items()),
+            f"- checkpoint: {trained.best_ckpt or trained.last_ckpt}",
+            "",
+        ]
+    )
+
+
 def run_demo(
     out_dir: str | Path = "outputs/demo",
     overrides: Sequence[str] = (),
@@ -146,53 +195,17 @@ def run_demo(
             val_key=f"val/{cfg.pnp.primary}/add_s@0.1d",
             title="pppkit demo: training loss and validation ADD(-S)@0.1d",
         )
-    methods = list(cfg.pnp.methods)
-    table = comparison_table(before.report, after.report, methods)
-    primary = str(cfg.pnp.primary)
-    gain = (after.score or 0.0) - (before.score or 0.0)
     pictures = {k: str(v) for k, v in after.files.items() if k in ("overlays", "sheet")}
     if curve.is_file():
         pictures["learning_curve"] = str(curve)
-    summary_primary = after.report["summary"][primary]
-    scene = dict(cfg.data.render.get("config") or {})
-    md = "\n".join(
-        [
-            "# pppkit demo: PPP-Net trained on the CPU",
-            "",
-            f"- objects: {list(cfg.data.objects)}, {cfg.data.render.num_frames} rendered frames "
-            f"({cfg.data.render.split:.0%} for training, {cfg.data.val_fraction:.0%} of those for validation), "
-            f"poses: {scene.get('rotation', 'uniform')}, {len(before.result.poses[primary]['obj_id'])} test ROIs",
-            f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
-            f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}, "
-            f"lr factors {dict(cfg.get('lr_factors') or {})}, Patch-PnP teacher steps {cfg.get('teacher', {}).get('steps', 0)}, "
-            f"loss weights {dict(cfg.loss.pose)} / {dict(cfg.loss.geometry)}",
-            f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
-            f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth} of width {cfg.model.get('encoder_width', 64)}, "
-            f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder_width}, "
-            f"mask attention {cfg.model.get('mask_attention', 'none')}, Patch-PnP {dict(cfg.model.get('patch_pnp') or {})}, "
-            f"gradient into the maps x{cfg.model.get('pnp_grad', 1.0):.3g}",
-            f"- time: render {timings['render_s']:.0f} s, untrained eval {timings['eval_untrained_s']:.0f} s, "
-            f"train + eval {timings['train_and_eval_s']:.0f} s, total {timings['total_s']:.0f} s",
-            "",
-            table,
-            "",
-            f"{primary} ADD(-S) recall at 0.1 d: untrained {100 * (before.score or 0):.1f} % → trained {100 * (after.score or 0):.1f} %; "
-            f"median rotation error {_degrees(summary_primary.get('re_median'))}",
-            "",
-            f"- trained report: {after.files['report_md']}",
-            f"- untrained report: {before.files['report_md']}",
-            *(f"- {k}: {v}" for k, v in pictures.items()),
-            f"- checkpoint: {trained.best_ckpt or trained.last_ckpt}",
-            "",
-        ]
-    )
+    md = _demo_markdown(cfg, before, trained, timings, pictures)
     out.mkdir(parents=True, exist_ok=True)
     (out / "demo.md").write_text(md, encoding="utf-8")
     summary = {
         "untrained": before.report["summary"],
         "trained": after.report["summary"],
         "timing_ms_per_roi": after.report["timing_ms_per_roi"],
-        "gain_add_s@0.1d": gain,
+        "gain_add_s@0.1d": (after.score or 0.0) - (before.score or 0.0),
         "global_step": trained.global_step,
         "timings_s": timings,
         "files": {"demo_md": str(out / "demo.md"), "trained_report": str(after.files["report_md"]), **pictures},

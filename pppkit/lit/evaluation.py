@@ -99,6 +99,67 @@ def _ids(batch: Mapping[str, Any], key: str, B: int) -> Tensor:
     return torch.zeros(B, dtype=torch.int64) if value is None else torch.as_tensor(value).reshape(B).cpu()
 
 
+def _first_rois(batch: dict[str, Any], keep: int) -> dict[str, Any]:
+    """The first ``keep`` ROIs of a batch (per-ROI tensors cut, other values as they are)."""
+    B = batch["quad"].shape[0]
+    return {k: (v[:keep] if isinstance(v, Tensor) and v.shape[:1] == (B,) else v) for k, v in batch.items()}
+
+
+@dataclass
+class _Pictures:
+    """The first ``overlays`` ROIs drawn with GT and predicted boxes, the first ``sheet`` ROIs' map sheet."""
+
+    overlays: int
+    sheet: int
+    object_names: Mapping[int, str]
+    overlay_images: list[np.ndarray] = field(default_factory=list)
+    overlay_labels: list[str] = field(default_factory=list)
+    sheet_rows: list[list[np.ndarray]] = field(default_factory=list)
+    sheet_labels: list[str] = field(default_factory=list)
+
+    def add(self, batch: Mapping[str, Any], pred: RoiPrediction, primary: str) -> None:
+        """Draw what is still missing from this batch, with the ``primary`` solver's poses."""
+        res, B = pred.poses[primary], batch["quad"].shape[0]
+        im_ids = _ids(batch, "im_id", B)
+        shown = min(B, max(self.overlays - len(self.overlay_images), 0))
+        if shown:
+            errors = add_or_adds(
+                res.R[:shown],
+                res.t[:shown],
+                batch["R"][:shown],
+                batch["t"][:shown],
+                batch["points"][:shown],
+                batch["symmetric"][:shown],
+            )
+        for i in range(B):
+            obj_id = int(batch["obj_id"][i])
+            name = self.object_names.get(obj_id, f"obj {obj_id}")
+            if i < shown:
+                image = to_display(batch["quad"][i].mean(0))
+                self.overlay_images.append(
+                    draw_box_overlay(
+                        image, batch["K_roi"][i], batch["extents"][i], batch["R"][i], batch["t"][i], res.R[i], res.t[i]
+                    )
+                )
+                self.overlay_labels.append(
+                    overlay_title(name, int(im_ids[i]), float(errors[i]), float(batch["diameter"][i]))
+                )
+            if len(self.sheet_rows) < self.sheet:
+                self.sheet_rows.append(_sheet_row(batch, pred, i))
+                self.sheet_labels.append(f"{name} im {int(im_ids[i])}")
+
+    def save(self, out: Path, primary: str) -> dict[str, Path]:
+        """Write ``pictures/overlays_<primary>.png`` and ``pictures/sheet.png``; name → path."""
+        files = {}
+        if self.overlay_images:
+            files["overlays"] = save_overlays(
+                out / "pictures" / f"overlays_{primary}.png", self.overlay_images, self.overlay_labels
+            )
+        if self.sheet_rows:
+            files["sheet"] = save_sheet(out / "pictures" / "sheet.png", self.sheet_rows, self.sheet_labels)
+        return files
+
+
 @torch.no_grad()
 def evaluate(
     net: torch.nn.Module,
@@ -151,10 +212,7 @@ def evaluate(
     evaluator = PoseEvaluator(methods=tuple(methods), object_names=dict(object_names) if object_names else None)
     stage_times: dict[str, list[float]] = defaultdict(list)
     collected: dict[str, dict[str, list[Any]]] = {m: defaultdict(list) for m in methods}
-    overlay_images: list[np.ndarray] = []
-    overlay_labels: list[str] = []
-    sheet_rows: list[list[np.ndarray]] = []
-    sheet_labels: list[str] = []
+    pictures = _Pictures(overlays, sheet, object_names or {})
     seen = 0
     bar = tqdm(batches, total=total, desc="eval", unit="batch", disable=not progress, leave=False)
     for raw in bar:
@@ -164,11 +222,7 @@ def evaluate(
             if seen >= max_samples:
                 break
             if seen + B > max_samples:
-                keep = max_samples - seen
-                batch = {
-                    k: (v[:keep] if isinstance(v, Tensor) and v.shape[:1] == (B,) else v) for k, v in batch.items()
-                }
-                B = keep
+                batch, B = _first_rois(batch, max_samples - seen), max_samples - seen
         pred = predict_rois(net, batch, methods, ransac)
         for stage, ms in pred.time_ms.items():
             stage_times[stage].append(ms)
@@ -183,34 +237,7 @@ def evaluate(
             c["success"].append(res.success.cpu())
         if pred.output.normals is not None:
             evaluator.update_normals(batch["obj_id"], pred.output.normals, batch["normals"], batch["mask"])
-        res = pred.poses[primary]
-        shown = min(B, max(overlays - len(overlay_images), 0))
-        if shown:
-            errors = add_or_adds(
-                res.R[:shown],
-                res.t[:shown],
-                batch["R"][:shown],
-                batch["t"][:shown],
-                batch["points"][:shown],
-                batch["symmetric"][:shown],
-            )
-        for i in range(B):
-            obj_id = int(batch["obj_id"][i])
-            name = (object_names or {}).get(obj_id, f"obj {obj_id}")
-            label = f"{name} im {int(_ids(batch, 'im_id', B)[i])}"
-            if i < shown:
-                image = to_display(batch["quad"][i].mean(0))
-                overlay_images.append(
-                    draw_box_overlay(
-                        image, batch["K_roi"][i], batch["extents"][i], batch["R"][i], batch["t"][i], res.R[i], res.t[i]
-                    )
-                )
-                overlay_labels.append(
-                    overlay_title(name, int(_ids(batch, "im_id", B)[i]), float(errors[i]), float(batch["diameter"][i]))
-                )
-            if len(sheet_rows) < sheet:
-                sheet_rows.append(_sheet_row(batch, pred, i))
-                sheet_labels.append(label)
+        pictures.add(batch, pred, primary)
         seen += B
 
     if seen == 0:
@@ -230,12 +257,7 @@ def evaluate(
         shared_ms = timing.get("priors", 0.0) + timing.get("network", 0.0)
         for method, p in poses.items():
             result.files[f"bop_{method}"] = _write_bop(out / bop_names[method], p, shared_ms + timing.get(method, 0.0))
-        if overlay_images:
-            result.files["overlays"] = save_overlays(
-                out / "pictures" / f"overlays_{primary}.png", overlay_images, overlay_labels
-            )
-        if sheet_rows:
-            result.files["sheet"] = save_sheet(out / "pictures" / "sheet.png", sheet_rows, sheet_labels)
+        result.files.update(pictures.save(out, primary))
     return result
 
 

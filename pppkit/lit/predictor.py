@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 import torch
@@ -23,7 +23,16 @@ from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.inference import METHODS, RoiPrediction, predict_rois
 from pppkit.polar import PolarPriors, demosaic, sensor_counts, view_directions
 
-__all__ = ["Predictor", "image_to_quad"]
+__all__ = ["Predictor", "RawImageOptions", "image_to_quad"]
+
+
+class RawImageOptions(TypedDict, total=False):
+    """How to read a raw image: the keyword arguments of :func:`image_to_quad` after ``image``."""
+
+    pattern: str | None
+    scale: float | None
+    bits: int | None
+    align: str
 
 
 def image_to_quad(
@@ -209,11 +218,7 @@ class Predictor:
         K: Tensor | np.ndarray,
         boxes: Any,
         obj_ids: Any,
-        *,
-        pattern: str | None = None,
-        scale: float | None = None,
-        bits: int | None = None,
-        align: str = "low",
+        **image_options: Unpack[RawImageOptions],
     ) -> RoiPrediction:
         """Estimate the pose of each (box, object id).
 
@@ -222,17 +227,16 @@ class Predictor:
             K: :math:`(3, 3)` intrinsics.
             boxes: :math:`(N, 4)` ``(x, y, w, h)``.
             obj_ids: :math:`(N,)`.
-            pattern: ``"mono"`` / ``"rgb"`` for a raw mosaic.
-            scale: intensity scale (see :func:`image_to_quad`).
-            bits, align: sample depth of integer input and where it sits in the 16-bit word,
-                ``"low"`` or ``"high"`` (e.g. ``bits=12, align="high"``; see :func:`image_to_quad`).
+            image_options: how to read ``image`` (:class:`RawImageOptions`, as :func:`image_to_quad`):
+                ``pattern="mono"`` / ``"rgb"`` for a raw mosaic, ``scale``, and the sample depth of
+                integer input with where it sits in the 16-bit word (e.g. ``bits=12, align="high"``).
 
         Returns:
             :class:`~pppkit.lit.inference.RoiPrediction`: ``poses[method]`` is a
             :class:`~pppkit.pnp.PoseResult` (R, t in metres, camera frame; success; ...), ``output``
             the dense maps (mask logits, normals, NOCS) per ROI, ``time_ms`` per stage.
         """
-        quad = image_to_quad(image, pattern, scale=scale, bits=bits, align=align)
+        quad = image_to_quad(image, **image_options)
         return predict_rois(self.net, self.make_batch(quad, K, boxes, obj_ids), self.methods, self.ransac)
 
     predict = __call__
@@ -244,11 +248,7 @@ class Predictor:
         K: Tensor | np.ndarray,
         boxes: Any,
         obj_ids: Any,
-        *,
-        pattern: str | None = None,
-        scale: float | None = None,
-        bits: int | None = None,
-        align: str = "low",
+        **image_options: Unpack[RawImageOptions],
     ) -> dict[str, Tensor]:
         """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
 
@@ -260,13 +260,13 @@ class Predictor:
         ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
 
         Args:
-            image, K, boxes, obj_ids, pattern, scale, bits, align: as :meth:`__call__`.
+            image, K, boxes, obj_ids, image_options: as :meth:`__call__`.
 
         Returns:
             dict with ``dolp``, ``aolp`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
             :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool, ``s`` the output size.
         """
-        batch = self.make_batch(image_to_quad(image, pattern, scale=scale, bits=bits, align=align), K, boxes, obj_ids)
+        batch = self.make_batch(image_to_quad(image, **image_options), K, boxes, obj_ids)
         out = predict_rois(self.net, batch, (), self.ransac).output
         quad, s = batch["quad"], self.out_size
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)

@@ -12,6 +12,8 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor
 
+from pppkit._checks import check_floating, check_shape
+
 from ._math import as_eta, safe_div, safe_sqrt, tracks_grad
 from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc
 from .normals import _check_dirs, _rotate_components
@@ -21,11 +23,8 @@ __all__ = ["polarisation_stokes", "render_polarisation"]
 
 
 def _check_image(x: Tensor, b: int, h: int, w: int, name: str, channels: int | None = None) -> None:
-    if not isinstance(x, Tensor) or not x.is_floating_point():
-        raise TypeError(f"{name} must be a floating-point Tensor")
-    if x.ndim != 4 or x.shape[0] != b or x.shape[2:] != (h, w) or (channels is not None and x.shape[1] != channels):
-        c = channels if channels is not None else "C"
-        raise ValueError(f"{name} must be ({b}, {c}, {h}, {w}), got {tuple(x.shape)}")
+    """``x`` must be a floating-point ``(b, channels, h, w)`` map (any channel count when None)."""
+    check_floating(check_shape(x, name, (b, "C" if channels is None else channels, h, w)), name)
 
 
 def _ray_frame_angles(normals: Tensor, view_dirs: Tensor | None) -> tuple[Tensor, Tensor, Tensor, Tensor]:

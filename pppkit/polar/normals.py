@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from pppkit._checks import check_floating, check_shape
 from pppkit.geometry.camera import inverse_3x3
 
 from ._math import as_eta
@@ -77,10 +78,8 @@ def _rotate(view_dirs: Tensor, v: Tensor, inverse: bool) -> Tensor:
 
 
 def _check_dirs(view_dirs: Tensor, like_shape: tuple[int, ...], name: str = "view_dirs") -> None:
-    if not isinstance(view_dirs, Tensor) or not view_dirs.is_floating_point():
-        raise TypeError(f"{name} must be a floating-point Tensor")
-    if view_dirs.ndim != 4 or view_dirs.shape[1] != 3 or tuple(view_dirs.shape) != like_shape:
-        raise ValueError(f"{name} must be {like_shape}, got {tuple(view_dirs.shape)}")
+    """``view_dirs`` must be floating-point rays ``(B, 3, H, W)`` of the shape ``like_shape``."""
+    check_floating(check_shape(view_dirs, name, (like_shape[0], 3, *like_shape[2:])), name)
 
 
 def rotate_from_optical_axis(vectors: Tensor, view_dirs: Tensor) -> Tensor:

@@ -21,7 +21,7 @@ from .raycast import Body, MeshIntersector, RayHits, cast_rays
 from .render import RENDERER_VERSION, Frame, render_frame, render_scene
 from .scene import SCENE_ETA, Scene, SceneConfig, Surface, sample_scene, upright_rotation
 from .sensor import auto_exposure_gain, expose, mosaic_raw
-from .shading import ShadedImage, fresnel_reflectance, fresnel_rs_rp, shade_image, shade_surface
+from .shading import ShadedImage, SurfacePoints, fresnel_reflectance, fresnel_rs_rp, shade_image, shade_surface
 from .zoo import OBJECT_MATERIALS, OBJECT_NAMES, ObjectModel, get_object, object_from_mesh, resolve_objects
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "Scene",
     "SceneConfig",
     "ShadedImage",
+    "SurfacePoints",
     "Surface",
     "Visibility",
     "auto_exposure_gain",

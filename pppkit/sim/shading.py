@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -21,7 +21,27 @@ from .materials import Material
 from .raycast import Body, RayHits, cast_rays
 from .scene import Scene
 
-__all__ = ["ShadedImage", "fresnel_reflectance", "fresnel_rs_rp", "shade_image", "shade_surface"]
+__all__ = ["ShadedImage", "SurfacePoints", "fresnel_reflectance", "fresnel_rs_rp", "shade_image", "shade_surface"]
+
+
+@dataclass(frozen=True)
+class SurfacePoints:
+    """The visible points of one surface, ``n`` of them, in the frames the shaders need.
+
+    Attributes:
+        pix: ``(n,)`` flat ids of the pixels that see them.
+        normals: ``(n, 3)`` camera-frame unit normals (facing the camera once the caller has flipped
+            back faces).
+        d: ``(n, 3)`` unit viewing rays.
+        points: ``(n, 3)`` camera-frame points.
+        points_model: ``(n, 3)`` model-frame points (scaled by the body's scale for the textures).
+    """
+
+    pix: np.ndarray
+    normals: np.ndarray
+    d: np.ndarray
+    points: np.ndarray
+    points_model: np.ndarray
 
 
 def fresnel_rs_rp(cos_i: np.ndarray, ior: complex) -> tuple[np.ndarray, np.ndarray]:
@@ -125,59 +145,44 @@ def _trace_far(scene: Scene, origins: np.ndarray, dirs: np.ndarray, roughness: f
     return out
 
 
-def _view_cos_and_albedo(
-    material: Material,
-    texture: ProceduralTexture | None,
-    points_model: np.ndarray,
-    normals: np.ndarray,
-    d: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``cos`` of the viewing angle ``(N,)`` and the albedo / tint ``(N or 1, 3)`` (texture or material)."""
-    cos_v = np.clip(-np.einsum("ij,ij->i", d, normals), 0.0, 1.0)
+def _view_cos(surface: SurfacePoints) -> np.ndarray:
+    """``cos`` of the viewing angle ``(n,)``."""
+    return np.clip(-np.einsum("ij,ij->i", surface.d, surface.normals), 0.0, 1.0)
+
+
+def _albedo(material: Material, texture: ProceduralTexture | None, surface: SurfacePoints) -> np.ndarray:
+    """The albedo / tint ``(n or 1, 3)``: the texture's, else the material's."""
     if texture is None:
-        return cos_v, np.asarray(material.albedo, np.float32)[None]
-    return cos_v, texture(points_model)
+        return np.asarray(material.albedo, np.float32)[None]
+    return texture(surface.points_model)
+
+
+def _mirror_radiance(scene: Scene, surface: SurfacePoints, roughness: float) -> np.ndarray:
+    """Radiance ``(n, 3)`` arriving along the mirror directions of the viewing rays."""
+    return _trace_far(scene, surface.points, _reflect(surface.d, surface.normals), roughness)
 
 
 def _shade_dielectric(
-    scene: Scene,
-    material: Material,
-    texture: ProceduralTexture | None,
-    points_model: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
-    d: np.ndarray,
+    scene: Scene, material: Material, texture: ProceduralTexture | None, surface: SurfacePoints
 ) -> tuple[np.ndarray, np.ndarray]:
     """Diffuse + specular radiance (S0) of a plastic/ceramic surface."""
-    cos_v, albedo = _view_cos_and_albedo(material, texture, points_model, normals, d)
-    F = fresnel_reflectance(cos_v, material.render_ior.real)[:, None].astype(np.float32)
-    diffuse = (1.0 - F) * albedo * scene.env.irradiance(normals) / math.pi
-    specular = material.specular * F * _trace_far(scene, points, _reflect(d, normals), material.roughness)
+    F = fresnel_reflectance(_view_cos(surface), material.render_ior.real)[:, None].astype(np.float32)
+    diffuse = (1.0 - F) * _albedo(material, texture, surface) * scene.env.irradiance(surface.normals) / math.pi
+    specular = material.specular * F * _mirror_radiance(scene, surface, material.roughness)
     return diffuse.astype(np.float32), specular.astype(np.float32)
 
 
 def _shade_metal(
-    scene: Scene,
-    material: Material,
-    texture: ProceduralTexture | None,
-    points_model: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
-    d: np.ndarray,
+    scene: Scene, material: Material, texture: ProceduralTexture | None, surface: SurfacePoints
 ) -> np.ndarray:
-    cos_v, tint = _view_cos_and_albedo(material, texture, points_model, normals, d)
-    R = fresnel_reflectance(cos_v, material.render_ior)[:, None].astype(np.float32)
-    return (tint * R * _trace_far(scene, points, _reflect(d, normals), material.roughness)).astype(np.float32)
+    """Specular radiance (S0) of a conductor: its tint times the complex-index Fresnel reflectance."""
+    R = fresnel_reflectance(_view_cos(surface), material.render_ior)[:, None].astype(np.float32)
+    tint = _albedo(material, texture, surface)
+    return (tint * R * _mirror_radiance(scene, surface, material.roughness)).astype(np.float32)
 
 
 def _shade_transparent(
-    scene: Scene,
-    body: Body,
-    material: Material,
-    points: np.ndarray,
-    normals: np.ndarray,
-    d: np.ndarray,
-    max_interfaces: int,
+    scene: Scene, body: Body, material: Material, surface: SurfacePoints, max_interfaces: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Transmitted background (traced through every interface), front reflection, transmitted DOLP.
 
@@ -186,14 +191,14 @@ def _shade_transparent(
     diffuse-like AOLP of the front surface.
     """
     eta = material.render_ior.real
-    cos_v = np.clip(-np.einsum("ij,ij->i", d, normals), 0.0, 1.0)
-    rs0, rp0 = fresnel_rs_rp(cos_v, eta)
+    d = surface.d
+    rs0, rp0 = fresnel_rs_rp(_view_cos(surface), eta)
     F = (0.5 * (rs0 + rp0))[:, None].astype(np.float32)
-    specular = F * _trace_far(scene, points, _reflect(d, normals), material.roughness)
+    specular = F * _mirror_radiance(scene, surface, material.roughness)
     t_s, t_p = 1.0 - rs0, 1.0 - rp0
     absorb = np.ones((len(d), 3))
-    ray_d, _ = _refract(d, normals, 1.0 / eta)
-    ray_o = points.copy()
+    ray_d, _ = _refract(d, surface.normals, 1.0 / eta)
+    ray_o = surface.points.copy()
     inside = np.ones(len(d), bool)
     transmit_per_cm = np.asarray(material.albedo, np.float64)
     active = np.arange(len(d))
@@ -237,10 +242,7 @@ def shade_surface(
     body: Body,
     material: Material,
     texture: ProceduralTexture | None,
-    points_model: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
-    d: np.ndarray,
+    surface: SurfacePoints,
     max_interfaces: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Diffuse and specular radiance ``(N, 3)`` of visible surface points by material kind.
@@ -249,9 +251,7 @@ def shade_surface(
         scene: the scene (environment, background plane).
         body: the posed body hit (traced through for transparent materials).
         material: its material; texture: its texture (or None).
-        points_model: ``(N, 3)`` hit points in the (scaled) model frame, for the texture.
-        points: ``(N, 3)`` camera-frame hit points; normals: ``(N, 3)`` unit normals facing the camera.
-        d: ``(N, 3)`` unit viewing rays.
+        surface: the visible points (:class:`SurfacePoints`; normals facing the camera).
         max_interfaces: refraction events traced through transparent bodies.
 
     Returns:
@@ -260,12 +260,12 @@ def shade_surface(
         have no diffuse part.
     """
     if material.kind == "diffuse":
-        diffuse, specular = _shade_dielectric(scene, material, texture, points_model, points, normals, d)
+        diffuse, specular = _shade_dielectric(scene, material, texture, surface)
         return diffuse, specular, None
     if material.kind == "metal":
-        specular = _shade_metal(scene, material, texture, points_model, points, normals, d)
+        specular = _shade_metal(scene, material, texture, surface)
         return np.zeros_like(specular), specular, None
-    return _shade_transparent(scene, body, material, points, normals, d, max_interfaces)
+    return _shade_transparent(scene, body, material, surface, max_interfaces)
 
 
 @functools.lru_cache(maxsize=8)
@@ -298,13 +298,11 @@ class ShadedImage:
     transmitted_dolp: np.ndarray | None
 
 
-def _visible(
-    hits: RayHits, pix: np.ndarray, sel: np.ndarray, flat_rays: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The hits ``sel`` that are nearest: pixel ids, normals, rays, camera-frame and model-frame points."""
+def _visible(hits: RayHits, pix: np.ndarray, sel: np.ndarray, flat_rays: np.ndarray) -> SurfacePoints:
+    """The hits ``sel`` that are nearest, as :class:`SurfacePoints`."""
     idx, pix = np.nonzero(sel)[0], pix[sel]
-    normals, d = hits.normals[idx], flat_rays[pix]
-    return pix, normals, d, d * hits.dist[idx, None], hits.points_model[idx]
+    d = flat_rays[pix]
+    return SurfacePoints(pix, hits.normals[idx], d, d * hits.dist[idx, None], hits.points_model[idx])
 
 
 def shade_image(vis: Visibility, camera: Camera, max_interfaces: int) -> ShadedImage:
@@ -330,22 +328,20 @@ def shade_image(vis: Visibility, camera: Camera, max_interfaces: int) -> ShadedI
     specular = np.zeros((3, H * W), np.float32)
 
     t_hits, t_pix = vis.hits[0]
-    pix, n_t, d_t, pts_cam, pts_model = _visible(t_hits, t_pix, vis.visib[t_pix], flat_rays)
-    backfacing = np.einsum("ij,ij->i", n_t, d_t) > 0
+    target = _visible(t_hits, t_pix, vis.visib[t_pix], flat_rays)
+    n_t = target.normals
+    backfacing = np.einsum("ij,ij->i", n_t, target.d) > 0
     n_t[backfacing] *= -1.0  # open meshes seen from inside: the visible side faces the camera
-    normals_map[:, pix] = n_t.T
+    normals_map[:, target.pix] = n_t.T
     mat = scene.obj.material
-    d, s, transmitted_dolp = shade_surface(
-        scene, vis.target, mat, scene.object_texture, pts_model, pts_cam, n_t, d_t, max_interfaces
-    )
-    diffuse[:, pix], specular[:, pix] = d.T, s.T
+    d, s, transmitted_dolp = shade_surface(scene, vis.target, mat, scene.object_texture, target, max_interfaces)
+    diffuse[:, target.pix], specular[:, target.pix] = d.T, s.T
 
     for i, (body, surf) in enumerate(scene.clutter):
         hits, cpix = vis.hits[i + 1]
-        cpix, n_c, d_c, pts_c, pts_m = _visible(hits, cpix, vis.label[cpix] == i + 2, flat_rays)
-        normals_map[:, cpix] = n_c.T
-        d, s, _ = shade_surface(
-            scene, body, surf.material, surf.texture, pts_m * body.scale, pts_c, n_c, d_c, max_interfaces
-        )
-        diffuse[:, cpix], specular[:, cpix] = d.T, s.T
-    return ShadedImage(normals_map, diffuse, specular, pix, n_t, pts_model, transmitted_dolp)
+        clutter = _visible(hits, cpix, vis.label[cpix] == i + 2, flat_rays)
+        clutter = replace(clutter, points_model=clutter.points_model * body.scale)
+        normals_map[:, clutter.pix] = clutter.normals.T
+        d, s, _ = shade_surface(scene, body, surf.material, surf.texture, clutter, max_interfaces)
+        diffuse[:, clutter.pix], specular[:, clutter.pix] = d.T, s.T
+    return ShadedImage(normals_map, diffuse, specular, target.pix, n_t, target.points_model, transmitted_dolp)
