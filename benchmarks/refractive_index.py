@@ -3,10 +3,11 @@
 Per zoo object, renders ``--frames`` frames with the simulator (default noise and materials,
 ``--scale`` of the paper's camera), measures DOLP/AOLP with PolarPriors and fits η with
 estimate_refractive_index from the ground-truth normals: one fit per object over all its frames
-(``groups``) and the median of the per-frame fits. Dielectrics (cup, teapot, bottle) use the
-diffuse model, metals (can, fork, knife) the specular one. The dielectrics with a diffuse lobe
-(cup, teapot) are rendered a second time with their specular lobe off, which separates the
-estimator's accuracy from the bias of mixed diffuse + specular reflection.
+(``groups``) and the median of the per-frame fits. The plastic and ceramic (cup, teapot) use the
+mixed diffuse + specular model (and, for comparison, the single-reflection diffuse one), the
+glass bottle the diffuse model (its light is transmitted), metals (can, fork, knife) the specular
+one. The cup and the teapot are rendered a second time with their specular lobe off, which
+separates the estimator's accuracy from the bias of mixed reflection.
 
 With ``--checkpoint`` (a pppkit-train checkpoint), the frames of the checkpoint's objects are
 rendered as its data were (``--camera-scale``, ``--rotation``, new seeds) and η is fitted
@@ -32,13 +33,13 @@ import torch
 from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
 from pppkit.sim import DEFAULT_CAMERA, OBJECT_NAMES, SceneConfig, get_object, render_frame
 
-KIND = {"diffuse": "diffuse", "transparent": "diffuse", "metal": "specular"}
+KIND = {"diffuse": "mixed", "transparent": "diffuse", "metal": "specular"}
 
 
 def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
     """Pooled and per-frame fits from GT normals; ms per frame of the fit and of PolarPriors."""
     priors = PolarPriors(compile=False)
-    dolps, aolps, normals, rays, masks, t_priors = [], [], [], [], [], []
+    dolps, aolps, lums, normals, rays, masks, t_priors = [], [], [], [], [], [], []
     for f in frames:
         quad = torch.from_numpy(f.quad)[None].double()
         t0 = time.perf_counter()
@@ -47,17 +48,21 @@ def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
         h, w = f.mask_visib.shape
         dolps.append(out.dolp)
         aolps.append(out.aolp)
+        lums.append(priors.luminance(out.intensity))
         normals.append(torch.from_numpy(f.normals)[None].double())
         rays.append(view_directions(torch.from_numpy(f.K)[None].double(), h, w))
         masks.append(torch.from_numpy(f.mask_visib)[None])
     cat = lambda xs: torch.cat(xs, 0)  # noqa: E731
     args = (cat(dolps), cat(normals), cat(rays), cat(masks), kind)
+    measured = {"aolp": cat(aolps)} | ({"intensity": cat(lums)} if kind == "mixed" else {})
+    one_group = torch.zeros(len(frames), dtype=torch.long)
     t0 = time.perf_counter()
-    per = estimate_refractive_index(*args, aolp=cat(aolps))
+    per = estimate_refractive_index(*args, **measured)
     t_fit = (time.perf_counter() - t0) / len(frames)
-    pooled = estimate_refractive_index(*args, aolp=cat(aolps), groups=torch.zeros(len(frames), dtype=torch.long))
-    magnitude = estimate_refractive_index(*args, groups=torch.zeros(len(frames), dtype=torch.long))
+    pooled = estimate_refractive_index(*args, **measured, groups=one_group)
     good = per.eta[per.determined].tolist()
+    if kind != "mixed":  # the DOLP magnitude without the AOLP projection (the mixed model needs the AOLP)
+        magnitude = _num(estimate_refractive_index(*args, groups=one_group).eta[0])
     return {
         "eta_pooled": _num(pooled.eta[0]),
         "std_pooled": _num(pooled.std[0]),
@@ -66,10 +71,9 @@ def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
         "eta_median_per_frame": round(statistics.median(good), 4) if good else None,
         "frames_determined": len(good),
         "pixels": int(pooled.num_informative[0]),
-        "eta_pooled_dolp_only": _num(magnitude.eta[0]),
         "fit_ms_per_frame": round(t_fit * 1e3, 1),
         "priors_ms_per_frame": round(statistics.median(t_priors) * 1e3, 1),
-    }
+    } | ({} if kind == "mixed" else {"eta_pooled_dolp_only": magnitude})
 
 
 def _num(x: torch.Tensor) -> float | None:
@@ -99,8 +103,9 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         inputs = [predictor.refractive_index_inputs(f.quad, f.K, [f.bbox_visib], [obj.obj_id]) for f in rendered]
         poses_true = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
         kind = KIND[obj.material.kind]
+        names = [k for k in inputs[0] if kind == "mixed" or k != "intensity"]
         fit = estimate_refractive_index(
-            **{k: torch.cat([x[k] for x in inputs]) for k in inputs[0]},
+            **{k: torch.cat([x[k] for x in inputs]) for k in names},
             kind=kind,
             groups=torch.zeros(len(rendered), dtype=torch.long),
         )
@@ -163,12 +168,16 @@ def main() -> None:
         entry = {"kind": obj.material.kind, "model": kind, "eta_priors": obj.eta}
         entry |= _fit_frames(frames, kind)
         entry["delta_eta"] = _delta(entry, obj.eta)
+        if kind == "mixed":  # the single-reflection diffuse model on the same frames
+            single = _fit_frames(frames, "diffuse")
+            entry["diffuse_model"] = {k: single[k] for k in ("eta_pooled", "residual_pooled", "eta_median_per_frame")}
+            entry["diffuse_model"]["delta_eta"] = _delta(single, obj.eta)
         if obj.material.kind == "metal":
             entry["render_ior"] = [obj.material.render_ior.real, obj.material.render_ior.imag]
         if obj.material.kind == "diffuse":  # the same frames with the specular lobe off
             matte = dataclasses.replace(obj, material=dataclasses.replace(obj.material, specular=0.0))
             fit = _fit_frames(
-                [render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)], kind
+                [render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)], "diffuse"
             )
             entry["specular_off"] = {
                 k: fit[k] for k in ("eta_pooled", "std_pooled", "eta_median_per_frame", "eta_pooled_dolp_only")

@@ -132,11 +132,7 @@ def write_bop_dataset(
     for split in splits:
         if split not in split_data or not isinstance(split_data[split], dict):
             raise ValueError(f"splits: {split!r} is not a split of {root / 'split.json'}")
-    infos = load_models_info(root / "models" / "models_info.json")
-    for models in ("models", "models_eval"):
-        _copy(root / "models" / "models_info.json", out / models / "models_info.json")
-        for obj_id in infos:
-            _copy(root / "models" / f"obj_{obj_id:06d}.ply", out / models / f"obj_{obj_id:06d}.ply")
+    _write_models(root, out)
     scenes: dict[str, dict[str, int]] = {}
     targets: list[dict[str, int]] = []
     camera: dict[str, float] | None = None
@@ -145,53 +141,76 @@ def write_bop_dataset(
         names = sorted(split_data[split]) if objects is None else list(objects)
         scenes[split] = {}
         for name in names:
-            folder = root / name
             if name not in split_data[split]:
                 raise ValueError(f"objects: {name!r} has no {split!r} frames in {root / 'split.json'}")
             ids = sorted(int(i) for i in split_data[split][name])
-            gt = load_scene_gt(folder / "scene_gt.json", unit="m")
-            info = load_scene_gt_info(folder / "scene_gt_info.json")
-            cams = load_scene_camera(folder / "scene_camera.json")
-            missing = [i for i in ids if i not in gt or i not in cams or i not in info]
-            if missing:
-                raise ValueError(
-                    f"{folder}: images {missing} of {split!r} lack scene_gt.json, scene_camera.json or scene_gt_info.json entries"
-                )
             if not ids:
                 continue
-            scene_id = _scene_id(gt, ids, folder)
-            if scene_id in scenes[split].values():
-                raise ValueError(f"{folder}: obj_id {scene_id} is already the scene of another folder in {split!r}")
+            scene_id, frame_camera = _write_scene(root / name, ids, out / split, split, set(scenes[split].values()))
             scenes[split][name] = scene_id
-            scene = out / split / f"{scene_id:06d}"
-            for im_id in ids:
-                if len(gt[im_id]) != 1:
-                    raise ValueError(
-                        f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)"
-                    )
-                pol = _copy_frame(folder, im_id, scene)
-                if camera is None:
-                    K = cams[im_id]["K"]
-                    camera = {
-                        "cx": float(K[0, 2]),
-                        "cy": float(K[1, 2]),
-                        "fx": float(K[0, 0]),
-                        "fy": float(K[1, 1]),
-                        "height": int(pol[0].shape[0]),
-                        "width": int(pol[0].shape[1]),
-                        "depth_scale": float(cams[im_id]["depth_scale"]),
-                    }
-                if split == "test":
-                    targets.append({"im_id": im_id, "inst_count": 1, "obj_id": scene_id, "scene_id": scene_id})
-                images += 1
-            save_scene_gt(scene / "scene_gt.json", {i: gt[i] for i in ids}, unit="mm")
-            save_scene_camera(scene / "scene_camera.json", {i: cams[i] for i in ids})
-            save_scene_gt_info(scene / "scene_gt_info.json", {i: info[i] for i in ids})
+            camera = camera or frame_camera
+            if split == "test":
+                targets += [{"im_id": i, "inst_count": 1, "obj_id": scene_id, "scene_id": scene_id} for i in ids]
+            images += len(ids)
     if camera is not None:
         (out / "camera.json").write_text(json.dumps(camera, indent=2) + "\n")
     if "test" in splits:
         (out / BOP_TARGETS).write_text(json.dumps(targets, indent=2) + "\n")
     return {"root": str(out), "scenes": scenes, "images": images, "targets": len(targets)}
+
+
+def _write_models(root: Path, out: Path) -> None:
+    """Copy ``models_info.json`` and the meshes into ``models/`` and ``models_eval/``."""
+    infos = load_models_info(root / "models" / "models_info.json")
+    for models in ("models", "models_eval"):
+        _copy(root / "models" / "models_info.json", out / models / "models_info.json")
+        for obj_id in infos:
+            _copy(root / "models" / f"obj_{obj_id:06d}.ply", out / models / f"obj_{obj_id:06d}.ply")
+
+
+def _write_scene(
+    folder: Path, ids: list[int], split_dir: Path, split: str, taken: set[int]
+) -> tuple[int, dict[str, float]]:
+    """Write one object folder's images ``ids`` as the BOP scene of its obj_id under ``split_dir``;
+    returns the scene id and the ``camera.json`` of its first frame."""
+    gt = load_scene_gt(folder / "scene_gt.json", unit="m")
+    info = load_scene_gt_info(folder / "scene_gt_info.json")
+    cams = load_scene_camera(folder / "scene_camera.json")
+    missing = [i for i in ids if i not in gt or i not in cams or i not in info]
+    if missing:
+        raise ValueError(
+            f"{folder}: images {missing} of {split!r} lack scene_gt.json, scene_camera.json or scene_gt_info.json entries"
+        )
+    scene_id = _scene_id(gt, ids, folder)
+    if scene_id in taken:
+        raise ValueError(f"{folder}: obj_id {scene_id} is already the scene of another folder in {split!r}")
+    scene = split_dir / f"{scene_id:06d}"
+    camera: dict[str, float] = {}
+    for im_id in ids:
+        if len(gt[im_id]) != 1:
+            raise ValueError(
+                f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)"
+            )
+        pol = _copy_frame(folder, im_id, scene)
+        camera = camera or _camera_json(cams[im_id], pol[0].shape)
+    save_scene_gt(scene / "scene_gt.json", {i: gt[i] for i in ids}, unit="mm")
+    save_scene_camera(scene / "scene_camera.json", {i: cams[i] for i in ids})
+    save_scene_gt_info(scene / "scene_gt_info.json", {i: info[i] for i in ids})
+    return scene_id, camera
+
+
+def _camera_json(cam: dict[str, Any], image_shape: tuple[int, ...]) -> dict[str, float]:
+    """BOP ``camera.json`` of a frame's ``scene_camera`` entry and image size."""
+    K = cam["K"]
+    return {
+        "cx": float(K[0, 2]),
+        "cy": float(K[1, 2]),
+        "fx": float(K[0, 0]),
+        "fy": float(K[1, 1]),
+        "height": int(image_shape[0]),
+        "width": int(image_shape[1]),
+        "depth_scale": float(cam["depth_scale"]),
+    }
 
 
 def load_bop_scene(scene_dir: str | Path, *, masks: bool = True) -> dict[int, dict[str, Any]]:

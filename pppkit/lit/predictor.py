@@ -253,28 +253,31 @@ class Predictor:
         """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
 
         The first pass of an explicit two-pass η estimate (see docs/polarisation.md): the network's
-        normals and mask (logit > 0) at the objects' current ``eta``, the DOLP and AOLP of the ROI
-        quadruplet averaged down to the output grid (averaging the images averages the Stokes
-        vectors, which are linear), and the viewing rays of the output grid. Fit with
-        ``estimate_refractive_index(**inputs, kind=...)``, optionally pooled over frames with
-        ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
+        normals and mask (logit > 0) at the objects' current ``eta``, the DOLP, AOLP and luminance
+        intensity of the ROI quadruplet averaged down to the output grid (averaging the images
+        averages the Stokes vectors, which are linear), and the viewing rays of the output grid.
+        Fit with ``estimate_refractive_index(**inputs, kind="mixed")`` (untextured dielectrics; the
+        single-reflection kinds take every input but ``intensity``), optionally pooled over frames
+        with ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
 
         Args:
             image, K, boxes, obj_ids, image_options: as :meth:`__call__`.
 
         Returns:
-            dict with ``dolp``, ``aolp`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
+            dict with ``dolp``, ``aolp``, ``intensity`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
             :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool, ``s`` the output size.
         """
         batch = self.make_batch(image_to_quad(image, **image_options), K, boxes, obj_ids)
         out = predict_rois(self.net, batch, (), self.ransac).output
         quad, s = batch["quad"], self.out_size
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
-        pol = PolarPriors(compile=False)(pooled, batch["eta"])
+        priors = PolarPriors(compile=False)
+        pol = priors(pooled, batch["eta"])
         rays = view_directions(roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s), s, s)
         return {
             "dolp": pol.dolp,
             "aolp": pol.aolp,
+            "intensity": priors.luminance(pol.intensity),
             "normals": out.normals,
             "view_dirs": rays,
             "mask": out.mask_logits > 0,

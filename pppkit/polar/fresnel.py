@@ -49,6 +49,13 @@ def _dolp_specular_sc(s2: Tensor, c: Tensor, eta: float | Tensor) -> Tensor:
     return 2.0 * s2 * qc / (qc * qc + s2 * s2)
 
 
+def _reflectance_sc(s2: Tensor, c: Tensor, eta: float | Tensor) -> Tensor:
+    """Unpolarised Fresnel power reflectance ``(R_s + R_p) / 2`` from sin²θ and cosθ (real ``eta``)."""
+    q = torch.sqrt(eta * eta - s2)  # η cos θ_t
+    e2c = eta * eta * c
+    return 0.5 * (((c - q) / (c + q)) ** 2 + ((e2c - q) / (e2c + q)) ** 2)
+
+
 def dolp_diffuse(zenith: Tensor, eta: float | Tensor) -> Tensor:
     """DOLP of diffuse reflection at zenith (viewing) angle θ, paper Eq. 3 (top).
 

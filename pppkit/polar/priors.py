@@ -12,6 +12,8 @@ from typing import NamedTuple
 import torch
 from torch import Tensor, nn
 
+from pppkit._checks import check_floating, check_shape
+
 from ._math import as_eta
 from .normals import _check_dirs, _normals_from_angles
 from .stokes import (
@@ -124,6 +126,21 @@ class PolarPriors(nn.Module):
         else:
             w = (1.0 / channels,) * channels
         return torch.tensor(w, device=like.device, dtype=like.dtype)
+
+    def luminance(self, images: Tensor) -> Tensor:
+        """The luminance ``(B, 1, H, W)`` of ``(B, C, H, W)`` images with this module's channel weights.
+
+        The luminance the DOLP and AOLP are measured on: ``luminance(result.intensity)`` is the
+        intensity that goes with ``result.dolp`` (e.g. the ``intensity`` of a mixed-model
+        :func:`~pppkit.polar.estimate_refractive_index`).
+
+        Example:
+            >>> PolarPriors().luminance(torch.ones(1, 3, 2, 2)).shape
+            torch.Size([1, 1, 2, 2])
+        """
+        check_floating(check_shape(images, "images", ("B", "C", "H", "W")), "images")
+        w = self._weights(images.shape[1], images)
+        return (images * w.view(1, -1, 1, 1)).sum(1, keepdim=True)
 
     def forward(
         self,

@@ -1,7 +1,8 @@
 """Refractive index from measured DOLP and known normals: a robust, batched, differentiable fit.
 
 Each pixel with a known normal has a zenith θ (from its viewing ray); the Fresnel DOLP model of
-fresnel.py predicts its DOLP ``ρ(θ, η)``. The fit minimises the Huber loss of the DOLP residuals
+fresnel.py predicts its DOLP ``ρ(θ, η)`` (the mixed model adds a specular part of unknown
+strength, see :func:`estimate_refractive_index`). The fit minimises the Huber loss of the DOLP residuals
 over η in a bounded range: a grid over the range finds the global minimum (the loss need not be
 convex in η), Newton steps on exact autograd derivatives polish it inside the grid cell, and one
 more Newton step with the graph kept makes the result differentiable (at the minimum it changes
@@ -18,15 +19,18 @@ from typing import Literal, NamedTuple
 import torch
 from torch import Tensor
 
+from pppkit._checks import check_floating, check_shape
+
 from ._math import tracks_grad
 from .forward import _ray_frame_angles
-from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc
+from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc, _reflectance_sc
 from .normals import _as_map, _check_dirs
 
 __all__ = ["RefractiveIndexFit", "estimate_refractive_index"]
 
 _MODELS = {"diffuse": _dolp_diffuse_sc, "specular": _dolp_specular_sc}
-_GRID_CHUNK_ELEMENTS = 1 << 22  # pixels × grid values evaluated at once (bounds the memory)
+_KINDS = ("diffuse", "specular", "mixed")
+_SH_SIZE = 9  # order-2 spherical harmonics: the mixed model's shading coefficients per image
 
 
 class RefractiveIndexFit(NamedTuple):
@@ -39,7 +43,8 @@ class RefractiveIndexFit(NamedTuple):
         std: (G,) standard error of η (Huber M-estimator sandwich: ``Σψ(r)²J² / (Σψ'(r)J²)²``
             with ``J = ∂ρ/∂η``); inf where the data carry no information.
         num_informative: (G,) int64 number of pixels that entered the fit.
-        determined: (G,) bool: at least ``min_pixels`` informative pixels, ``std <= max_std``,
+        determined: (G,) bool: at least ``min_pixels`` informative pixels (the mixed model: plus 9
+            per image), ``std <= max_std``,
             ``residual <= max_residual`` and the fit strictly inside ``eta_range``.
     """
 
@@ -71,6 +76,54 @@ def _group_median(x: Tensor, gid: Tensor, count: Tensor) -> Tensor:
     return torch.where(count > 0, values, torch.full_like(values, math.nan))
 
 
+def _sh_basis(normals: Tensor) -> Tensor:
+    """Order-2 real spherical-harmonic basis ``(N, 9)`` of unit ``normals (N, 3)`` (unnormalised)."""
+    x, y, z = normals.unbind(1)
+    return torch.stack([torch.ones_like(x), x, y, z, x * y, y * z, x * z, x * x - y * y, 3.0 * z * z - 1.0], 1)
+
+
+def _mixed_design(
+    eta_pix: Tensor, s2: Tensor, c: Tensor, inv_intensity: Tensor, basis: Tensor
+) -> tuple[Tensor, Tensor]:
+    """Design ``(N, 9)`` and offset ``ρ_s (N,)`` of the mixed model ``ρ = design · coef − ρ_s``."""
+    rho_d, rho_s = _dolp_diffuse_sc(s2, c, eta_pix), _dolp_specular_sc(s2, c, eta_pix)
+    weight = (1.0 - _reflectance_sc(s2, c, eta_pix)) * (rho_d + rho_s) * inv_intensity
+    return weight[:, None] * basis, rho_s
+
+
+def _least_squares_per_image(design: Tensor, target: Tensor, image: Tensor, num_images: int) -> Tensor:
+    """Least-squares coefficients ``(B, K)`` per image (a tiny ridge keeps images without pixels solvable)."""
+    gram = _group_sum(design[:, :, None] * design[:, None, :], image, num_images)
+    rhs = _group_sum(design * target[:, None], image, num_images)
+    trace = gram.diagonal(dim1=-2, dim2=-1).sum(-1)
+    ridge = (1e-9 * trace + torch.finfo(gram.dtype).tiny ** 0.5)[:, None, None]
+    eye = torch.eye(design.shape[1], dtype=gram.dtype, device=gram.device)
+    return torch.linalg.solve(gram + ridge * eye, rhs)
+
+
+class _PixelModel(NamedTuple):
+    """The DOLP model of the informative pixels: ``data`` is ``(ρ, sin²θ, cos θ)``, for the mixed
+    model followed by ``(1 / S0, SH basis)``; ``image`` maps each pixel to its image."""
+
+    kind: str
+    image: Tensor
+    num_images: int
+
+    def coefficients(self, eta_pix: Tensor, data: tuple[Tensor, ...]) -> Tensor:
+        """The mixed model's shading coefficients ``(B, 9)`` at per-pixel ``eta_pix``."""
+        rho, s2, c, inv_intensity, basis = data
+        design, rho_s = _mixed_design(eta_pix, s2, c, inv_intensity, basis)
+        return _least_squares_per_image(design, rho + rho_s, self.image, self.num_images)
+
+    def predict(self, eta_pix: Tensor, data: tuple[Tensor, ...], coef: Tensor | None = None) -> Tensor:
+        """Model DOLP ``(N,)`` at per-pixel ``eta_pix``; the mixed model fits its coefficients unless given."""
+        if self.kind != "mixed":
+            return _MODELS[self.kind](data[1], data[2], eta_pix)
+        design, rho_s = _mixed_design(eta_pix, *data[1:])
+        coef = self.coefficients(eta_pix, data) if coef is None else coef
+        return (design * coef[self.image]).sum(1) - rho_s
+
+
 def _check_mask(x: Tensor, shape: tuple[int, ...], name: str) -> Tensor:
     if not isinstance(x, Tensor) or x.dtype != torch.bool:
         raise TypeError(f"{name} must be a bool Tensor, got {x.dtype if isinstance(x, Tensor) else type(x).__name__}")
@@ -97,9 +150,10 @@ def estimate_refractive_index(
     normals: Tensor,
     view_dirs: Tensor | None = None,
     mask: Tensor | None = None,
-    kind: Literal["diffuse", "specular"] = "diffuse",
+    kind: Literal["diffuse", "specular", "mixed"] = "diffuse",
     *,
     aolp: Tensor | None = None,
+    intensity: Tensor | None = None,
     groups: Tensor | None = None,
     eta_range: tuple[float, float] = (1.0, 3.0),
     grid_size: int = 41,
@@ -114,23 +168,33 @@ def estimate_refractive_index(
     """Fit the refractive index η to measured DOLP given the surface normals (robust, batched, differentiable).
 
     The zenith of each pixel is the angle between its normal and its viewing ray; the fit
-    minimises ``Σ huber(ρ_measured − ρ_model(θ, η), delta)`` over η in ``eta_range`` with the
-    diffuse (dolp_diffuse) or specular (dolp_specular) Fresnel model. With ``aolp`` the measured
-    value is the DOLP projected on the normal's azimuth, ``ρ cos 2(φ − α)`` (diffuse) or
-    ``−ρ cos 2(φ − α)`` (specular): it is unbiased by noise (DOLP itself is a magnitude, biased
-    upward where the polarisation is weak) and negative where the other reflection dominates, so
-    those pixels fall into the Huber tails. Pixels enter the fit when in ``mask``, finite and of
-    zenith in [min_zenith, max_zenith] (near-fronto-parallel pixels carry almost no information on
-    η; grazing ones have unreliable normals). Gradients flow to ``dolp``, ``aolp``, ``normals``
-    and ``view_dirs`` (implicit function theorem).
+    minimises ``Σ huber(ρ_measured − ρ_model(θ, η), delta)`` over η in ``eta_range``. Models:
+
+    - ``"diffuse"``: dolp_diffuse; ``"specular"``: dolp_specular (single reflection).
+    - ``"mixed"`` (dielectrics; needs ``aolp`` and ``intensity``): every pixel is a diffuse part
+      ``I_d`` plus a specular part ``S0 − I_d`` polarised across it, ``ρ = (I_d ρ_d − (S0 − I_d) ρ_s) / S0``.
+      The diffuse shading is ``I_d = (1 − R(θ, η)) Σ_k c_k Y_k(n)``: Fresnel transmission times a
+      Lambertian irradiance, which order-2 spherical harmonics ``Y_k`` of the normal describe
+      (Ramamoorthi & Hanrahan 2001), with 9 coefficients per image (its lighting and a uniform
+      albedo) fitted by least squares for every η. Untextured objects only: a texture makes
+      the albedo vary across the image.
+
+    With ``aolp`` the measured value is the DOLP projected on the normal's azimuth, ``ρ cos 2(φ − α)``
+    (diffuse, mixed) or ``−ρ cos 2(φ − α)`` (specular): unbiased by noise (DOLP itself is a
+    magnitude, biased upward where the polarisation is weak) and negative where the other
+    reflection dominates. Pixels enter the fit when in ``mask``, finite (and of positive intensity)
+    and of zenith in [min_zenith, max_zenith] (near-fronto-parallel pixels carry almost no
+    information on η; grazing ones have unreliable normals). Gradients flow to ``dolp``, ``aolp``,
+    ``intensity``, ``normals`` and ``view_dirs`` (implicit function theorem).
 
     Args:
         dolp: (B, H, W) or (B, 1, H, W) measured DOLP.
         normals: (B, 3, H, W) camera-frame normals (normalised here; zero = background).
         view_dirs: (B, 3, H, W) unit viewing rays (view_directions); None = orthographic.
         mask: (B, H, W) or (B, 1, H, W) bool pixels of the object; None = non-zero normals.
-        kind: ``"diffuse"`` or ``"specular"`` reflection model.
-        aolp: (B, H, W) or (B, 1, H, W) measured AOLP (radians), optional (recommended).
+        kind: ``"diffuse"``, ``"specular"`` or ``"mixed"`` reflection model.
+        aolp: (B, H, W) or (B, 1, H, W) measured AOLP (radians), optional (recommended; required by ``"mixed"``).
+        intensity: (B, H, W) or (B, 1, H, W) measured intensity S0 (any scale), ``"mixed"`` only.
         groups: (B,) int64 group of each image: images of one group share one η (an object seen
             in several images); None = one η per image.
         eta_range: (low, high) search range, 1 <= low < high.
@@ -139,13 +203,15 @@ def estimate_refractive_index(
         delta: Huber threshold on the DOLP residual (about the DOLP noise level).
         min_zenith: smallest zenith (radians) of an informative pixel.
         max_zenith: largest zenith (radians, < π/2).
-        min_pixels: fewest informative pixels for a determined fit.
+        min_pixels: fewest informative pixels for a determined fit (``"mixed"``: beyond the 9
+            shading coefficients of each image).
         max_std: largest standard error of a determined fit.
         max_residual: largest median absolute DOLP residual of a determined fit (a model that
             does not describe the data, e.g. a real index for a metal, gives a large one).
 
     Returns:
         RefractiveIndexFit with (G,) fields, G = B without ``groups``, else ``groups.max() + 1``.
+        For ``"mixed"`` the standard error holds the shading coefficients at their fit.
 
     Example:
         >>> from pppkit.polar import dolp_diffuse, sphere_normals
@@ -155,18 +221,14 @@ def estimate_refractive_index(
         >>> round(float(fit.eta), 6), bool(fit.determined)
         (1.5, True)
     """
-    if kind not in _MODELS:
-        raise ValueError(f"kind must be 'diffuse' or 'specular', got {kind!r}")
-    if not isinstance(normals, Tensor) or not normals.is_floating_point():
-        raise TypeError("normals must be a floating-point Tensor")
-    if normals.ndim != 4 or normals.shape[1] != 3:
-        raise ValueError(f"normals must be (B, 3, H, W), got {tuple(normals.shape)}")
+    if kind not in _KINDS:
+        raise ValueError(f"kind must be one of {_KINDS}, got {kind!r}")
+    if kind == "mixed" and (aolp is None or intensity is None):
+        raise ValueError("kind='mixed' needs aolp= and intensity= (the specular part is what S0 leaves)")
+    if kind != "mixed" and intensity is not None:
+        raise ValueError(f"intensity is used by kind='mixed' only, got it with kind={kind!r}")
+    check_floating(check_shape(normals, "normals", ("B", 3, "H", "W")), "normals")
     b, _, h, w = normals.shape
-    rho = _as_map(dolp, "dolp")
-    if tuple(rho.shape) != (b, h, w):
-        raise ValueError(f"dolp must be ({b}, {h}, {w}) or ({b}, 1, {h}, {w}), got {tuple(dolp.shape)}")
-    if view_dirs is not None:
-        _check_dirs(view_dirs, (b, 3, h, w))
     lo, hi = (float(e) for e in eta_range)
     if not 1.0 <= lo < hi:
         raise ValueError(f"eta_range must be (low, high) with 1 <= low < high, got {eta_range}")
@@ -177,61 +239,118 @@ def estimate_refractive_index(
     if not 0.0 <= min_zenith < max_zenith < math.pi / 2:
         raise ValueError(f"need 0 <= min_zenith < max_zenith < pi/2, got {min_zenith}, {max_zenith}")
     gids, num_groups = _check_groups(groups, b)
-    model = _MODELS[kind]
+    data, keep = _informative_pixels(dolp, normals, view_dirs, mask, kind, aolp, intensity, (min_zenith, max_zenith))
+    image = keep.nonzero()[:, 0]
+    gid = gids.to(keep.device)[image]
+    count = torch.bincount(gid, minlength=num_groups)
+    model = _PixelModel(kind, image, b)
 
+    def loss(eta: Tensor, data: tuple[Tensor, ...]) -> Tensor:  # (G,) -> (G,)
+        return _group_sum(_huber(data[0] - model.predict(eta[gid], data), delta), gid, num_groups)
+
+    eta, inside = _minimise(loss, data, num_groups, (lo, hi), int(grid_size), int(newton_steps))
+    std, residual = _uncertainty(model, eta[gid].detach(), data, gid, num_groups, count, delta)
+    needed = int(min_pixels) + (
+        _SH_SIZE * _group_sum((torch.bincount(image, minlength=b) > 0).long(), gids.to(keep.device), num_groups)
+        if kind == "mixed"
+        else 0
+    )
+    determined = (count >= needed) & (std <= max_std) & (residual <= max_residual) & inside
+    eta = torch.where(determined, eta, torch.full_like(eta, math.nan))
+    return RefractiveIndexFit(eta, residual, std, count, determined)
+
+
+def _informative_pixels(
+    dolp: Tensor,
+    normals: Tensor,
+    view_dirs: Tensor | None,
+    mask: Tensor | None,
+    kind: str,
+    aolp: Tensor | None,
+    intensity: Tensor | None,
+    zenith_range: tuple[float, float],
+) -> tuple[tuple[Tensor, ...], Tensor]:
+    """Checked inputs → the :class:`_PixelModel` data of the informative pixels (the measured,
+    projected DOLP, sin²θ, cos θ, each ``(N,)``; for the mixed model also 1 / S0 and the SH
+    basis of the normal) and their ``(B, H, W)`` mask."""
+    b, _, h, w = normals.shape
+    rho = _as_map(dolp, "dolp")
+    if tuple(rho.shape) != (b, h, w):
+        raise ValueError(f"dolp must be ({b}, {h}, {w}) or ({b}, 1, {h}, {w}), got {tuple(dolp.shape)}")
+    if view_dirs is not None:
+        _check_dirs(view_dirs, (b, 3, h, w))
     c, s2, cos2a, sin2a = (x[:, 0] for x in _ray_frame_angles(normals, view_dirs))
     if aolp is not None:
         phi = _as_map(aolp, "aolp")
         if phi.shape != rho.shape:
             raise ValueError(f"aolp {tuple(aolp.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
-        sign = 1.0 if kind == "diffuse" else -1.0  # specular AOLP is α − π/2
+        sign = -1.0 if kind == "specular" else 1.0  # specular AOLP is α − π/2
         rho = sign * rho * (torch.cos(2.0 * phi) * cos2a + torch.sin(2.0 * phi) * sin2a)
     keep = _check_mask(mask, (b, h, w), "mask") if mask is not None else normals.detach().abs().sum(1) > 0
     cd = c.detach()
     keep = keep & torch.isfinite(rho.detach()) & torch.isfinite(cd)
-    keep = keep & (cd <= math.cos(min_zenith)) & (cd >= math.cos(max_zenith))
-    gid = gids.to(keep.device)[keep.nonzero()[:, 0]]
-    rho_p, s2_p, c_p = rho[keep], s2[keep], c[keep]
-    count = torch.bincount(gid, minlength=num_groups)
+    keep = keep & (cd <= math.cos(zenith_range[0])) & (cd >= math.cos(zenith_range[1]))
+    if intensity is None:
+        return (rho[keep], s2[keep], c[keep]), keep
+    s0 = _as_map(intensity, "intensity")
+    if s0.shape != rho.shape:
+        raise ValueError(f"intensity {tuple(intensity.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
+    keep = keep & torch.isfinite(s0.detach()) & (s0.detach() > 0)
+    unit = normals / torch.linalg.vector_norm(normals, dim=1, keepdim=True).clamp_min(1e-12)
+    return (rho[keep], s2[keep], c[keep], 1.0 / s0[keep], _sh_basis(unit.permute(0, 2, 3, 1)[keep])), keep
 
-    def loss(eta: Tensor, rho_p: Tensor, s2_p: Tensor, c_p: Tensor) -> Tensor:  # eta (G,) -> (G,)
-        return _group_sum(_huber(rho_p - model(s2_p, c_p, eta[gid]), delta), gid, num_groups)
 
-    # grid search for the global minimum, then safeguarded Newton inside the grid cell
-    rd, sd, cdp = rho_p.detach(), s2_p.detach(), c_p.detach()
+def _minimise(
+    loss: Callable[[Tensor, tuple[Tensor, ...]], Tensor],
+    data: tuple[Tensor, ...],
+    num_groups: int,
+    eta_range: tuple[float, float],
+    grid_size: int,
+    newton_steps: int,
+) -> tuple[Tensor, Tensor]:
+    """η ``(G,)`` minimising the separable loss: a grid over the range for the global minimum,
+    safeguarded Newton inside the grid cell, one more step with the graph (the IFT gradient);
+    and whether each η is strictly inside the range."""
+    lo, hi = eta_range
+    fixed = tuple(x.detach() for x in data)
     with torch.no_grad():
-        grid = torch.linspace(lo, hi, int(grid_size), dtype=rd.dtype, device=rd.device)
-        chunk = max(1, _GRID_CHUNK_ELEMENTS // max(rd.numel(), 1))
-        table = torch.cat(
-            [
-                _group_sum(_huber(rd[:, None] - model(sd[:, None], cdp[:, None], g[None]), delta), gid, num_groups)
-                for g in grid.split(chunk)
-            ],
-            dim=1,
-        )  # (G, grid_size)
+        grid = torch.linspace(lo, hi, grid_size, dtype=fixed[0].dtype, device=fixed[0].device)
+        table = torch.stack([loss(g.expand(num_groups), fixed) for g in grid], dim=1)  # (G, grid_size)
         eta = grid[table.argmin(1)]
-        step = (hi - lo) / (int(grid_size) - 1)
+        step = (hi - lo) / (grid_size - 1)
         low, high = (eta - step).clamp(min=lo), (eta + step).clamp(max=hi)
-    for _ in range(int(newton_steps)):
-        eta = _newton_step(eta, lambda e: loss(e, rd, sd, cdp), keep_graph=False)
+    for _ in range(newton_steps):
+        eta = _newton_step(eta, lambda e: loss(e, fixed), keep_graph=False)
         eta = torch.minimum(torch.maximum(eta, low), high).detach()
     inside = (eta > lo) & (eta < hi)
-    if tracks_grad(rho_p, s2_p, c_p):  # one more step with the graph: the IFT gradient
-        eta = torch.where(inside, _newton_step(eta, lambda e: loss(e, rho_p, s2_p, c_p), keep_graph=True), eta)
+    if tracks_grad(*data):
+        eta = torch.where(inside, _newton_step(eta, lambda e: loss(e, data), keep_graph=True), eta)
+    return eta, inside
 
-    with torch.enable_grad():  # per-pixel sensitivity J = ∂ρ/∂η at the fit
-        e_pix = eta.detach()[gid].requires_grad_(True)
-        pred = model(sd, cdp, e_pix)
+
+def _uncertainty(
+    model: _PixelModel,
+    eta_pix: Tensor,
+    data: tuple[Tensor, ...],
+    gid: Tensor,
+    num_groups: int,
+    count: Tensor,
+    delta: float,
+) -> tuple[Tensor, Tensor]:
+    """Standard error ``(G,)`` (Huber sandwich with ``J = ∂ρ/∂η`` per pixel) and median absolute
+    residual at the fitted per-pixel ``eta_pix``; the mixed model's coefficients are held at their fit."""
+    fixed = tuple(x.detach() for x in data)
+    coef = model.coefficients(eta_pix, fixed) if model.kind == "mixed" else None
+    with torch.enable_grad():
+        e_pix = eta_pix.clone().requires_grad_(True)
+        pred = model.predict(e_pix, fixed, coef)
         (jac,) = torch.autograd.grad(pred.sum(), e_pix) if pred.numel() else (torch.zeros_like(e_pix),)
-    r = rd - pred.detach()
+    r = fixed[0] - pred.detach()
     psi = r.clamp(-delta, delta)
     info = _group_sum((r.abs() <= delta).to(r.dtype) * jac * jac, gid, num_groups)
     spread = _group_sum(psi * psi * jac * jac, gid, num_groups)
     std = torch.where(info > 0, spread.sqrt() / info, torch.full_like(info, math.inf))
-    residual = _group_median(r.abs(), gid, count)
-    determined = (count >= int(min_pixels)) & (std <= max_std) & (residual <= max_residual) & inside
-    eta = torch.where(determined, eta, torch.full_like(eta, math.nan))
-    return RefractiveIndexFit(eta, residual, std, count, determined)
+    return std, _group_median(r.abs(), gid, count)
 
 
 def _newton_step(eta: Tensor, loss: Callable[[Tensor], Tensor], keep_graph: bool) -> Tensor:

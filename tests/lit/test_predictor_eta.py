@@ -49,16 +49,19 @@ def test_inputs_on_the_output_grid_recover_eta_of_a_rendered_sphere():
     assert {k: tuple(v.shape) for k, v in inputs.items()} == {
         "dolp": (1, 1, 16, 16),
         "aolp": (1, 1, 16, 16),
+        "intensity": (1, 1, 16, 16),
         "normals": (1, 3, 16, 16),
         "view_dirs": (1, 3, 16, 16),
         "mask": (1, 1, 16, 16),
     }
+    # grey light of 1 on the sphere: S0 / 2 = 0.5, the luminance of (0.5, 0.5, 0.5), away from the silhouette
+    normals, hit = _sphere_normals_on(inputs["view_dirs"])
+    inner = hit & torch.nn.functional.max_pool2d((~hit).float(), 3, 1, 1).eq(0)
+    torch.testing.assert_close(inputs["intensity"][inner], torch.full_like(inputs["intensity"][inner], 0.5))
     pred = predictor(quad, K[0], box, [1])
     torch.testing.assert_close(inputs["normals"], pred.output.normals)
     torch.testing.assert_close(inputs["mask"], pred.output.mask_logits > 0)
     # the sphere's true normals along the output grid's rays: the rays and the pooled DOLP must line up
-    normals, hit = _sphere_normals_on(inputs["view_dirs"])
-    inner = hit & torch.nn.functional.max_pool2d((~hit).float(), 3, 1, 1).eq(0)  # away from the silhouette
     fit = estimate_refractive_index(
         inputs["dolp"], normals, inputs["view_dirs"], inner, aolp=inputs["aolp"], min_pixels=10
     )

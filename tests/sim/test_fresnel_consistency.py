@@ -38,3 +38,14 @@ def test_transmitted_dolp_matches_diffuse_dolp():
         ts, tp = 1.0 - rs, 1.0 - rp
         ref = dolp_diffuse(torch.from_numpy(ZENITH), eta).numpy()
         np.testing.assert_allclose((tp - ts) / (tp + ts), ref, atol=1e-9)
+
+
+def test_unpolarised_reflectance_matches_polar_fresnel():
+    # the mixed refractive-index model of pppkit.polar attenuates the diffuse part by 1 - R
+    from pppkit.polar.fresnel import _reflectance_sc
+    from pppkit.sim import fresnel_reflectance
+
+    z = torch.from_numpy(ZENITH)
+    for eta in (1.35, 1.5, 2.75):
+        ref = _reflectance_sc(torch.sin(z) ** 2, torch.cos(z), eta).numpy()
+        np.testing.assert_allclose(fresnel_reflectance(np.cos(ZENITH), eta), ref, atol=1e-12)
