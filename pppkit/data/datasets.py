@@ -125,16 +125,10 @@ class _RoiDataset(Dataset):
     ) -> dict[str, Tensor]:
         """:func:`make_sample` of ``arrays`` (its positional inputs; a window of the frame at ``origin``) with this dataset's ROI options."""
         generator = self._generator(index, epoch)
-        roi = self.roi
         sample = make_sample(
             *arrays,
-            in_size=roi.in_size,
-            out_size=roi.out_size,
-            padding=roi.padding,
+            roi=self.roi,
             zoom_in=self.train,
-            zoom_scale=roi.zoom_scale,
-            zoom_shift=roi.zoom_shift,
-            bbox_jitter=0.0 if self.train else roi.bbox_jitter,
             generator=generator,
             scene_id=scene_id,
             im_id=im_id,

@@ -202,14 +202,7 @@ class RoiConfig:
 
     def window(self, bbox: np.ndarray | Sequence[float], *, zoom_in: bool = False) -> tuple[int, int, int, int]:
         """:func:`roi_window` of ``bbox`` under this geometry (zoom-in for training, else jitter)."""
-        return roi_window(
-            bbox,
-            padding=self.padding,
-            zoom_in=zoom_in,
-            zoom_scale=self.zoom_scale,
-            zoom_shift=self.zoom_shift,
-            bbox_jitter=0.0 if zoom_in else self.bbox_jitter,
-        )
+        return roi_window(bbox, self, zoom_in=zoom_in)
 
 
 def make_sample(
@@ -223,13 +216,8 @@ def make_sample(
     bbox: Tensor,
     meta: ObjectMeta,
     *,
-    in_size: int = 256,
-    out_size: int = 64,
-    padding: float = 1.5,
+    roi: RoiConfig | None = None,
     zoom_in: bool = False,
-    zoom_scale: tuple[float, float] = (0.75, 1.25),
-    zoom_shift: float = 0.25,
-    bbox_jitter: float = 0.0,
     generator: torch.Generator | None = None,
     scene_id: int = 0,
     im_id: int = 0,
@@ -249,10 +237,9 @@ def make_sample(
         R, t: GT pose ``(3, 3)``, ``(3,)`` metres; K: ``(3, 3)``.
         bbox: ``(4,)`` xywh box for the ROI (GT visible box or a detection).
         meta: the object's :class:`ObjectMeta`.
-        in_size / out_size: ROI input side and output map side.
-        padding: ROI side relative to the longer box side.
-        zoom_in: dynamic zoom-in (training) with ``zoom_scale`` and ``zoom_shift``.
-        bbox_jitter: test-time box jitter (fraction of the box size).
+        roi: the ROI geometry (:class:`RoiConfig`; default ``RoiConfig()``, the paper's 256 → 64).
+        zoom_in: dynamic zoom-in (training, ``roi.zoom_scale`` and ``roi.zoom_shift``); otherwise
+            the box is jittered by ``roi.bbox_jitter``.
         generator: randomness for zoom-in / jitter.
         scene_id / im_id: identifiers.
         origin: full-image pixel ``(x, y)`` of the arrays' top-left pixel (``(0, 0)``: the full frame).
@@ -269,7 +256,8 @@ def make_sample(
     _, C, h, w = quad.shape
     H, W = (h, w) if image_size is None else (int(image_size[0]), int(image_size[1]))
     generator = generator if generator is not None else torch.Generator().manual_seed(0)
-    roi = RoiConfig(in_size, out_size, padding, zoom_scale, zoom_shift, bbox_jitter)
+    roi = RoiConfig() if roi is None else roi
+    in_size, out_size = roi.in_size, roi.out_size
     center, size = roi.square(bbox[None], zoom_in=zoom_in, generator=generator)
     K64 = K.to(torch.float64)[None]
     Kf = K.to(torch.float32)[None]
@@ -311,16 +299,10 @@ def make_sample(
 
 
 def roi_window(
-    bbox: np.ndarray | Sequence[float],
-    *,
-    padding: float = 1.5,
-    zoom_in: bool = False,
-    zoom_scale: tuple[float, float] = (0.75, 1.25),
-    zoom_shift: float = 0.25,
-    bbox_jitter: float = 0.0,
+    bbox: np.ndarray | Sequence[float], roi: RoiConfig | None = None, *, zoom_in: bool = False
 ) -> tuple[int, int, int, int]:
     """Pixel window ``(x0, y0, x1, y1)`` (end exclusive, not clipped to the image) that every ROI
-    :func:`make_sample` can draw for ``bbox`` with these options reads from.
+    :func:`make_sample` can draw for ``bbox`` with the geometry ``roi`` reads from.
 
     Bounds the ROI's centre and side over all draws (zoom-in: centre within ``zoom_shift · (w, h)``
     of the box centre, side up to ``padding · max(w, h) · zoom_scale[1]``; test-time jitter alike),
@@ -329,15 +311,17 @@ def roi_window(
 
     Args:
         bbox: ``(4,)`` xywh box in full-image pixels.
-        padding / zoom_in / zoom_scale / zoom_shift / bbox_jitter: the options of :func:`make_sample`.
+        roi: the ROI geometry (default ``RoiConfig()``); zoom_in: as :func:`make_sample`.
 
     Returns:
         ``(x0, y0, x1, y1)`` integers.
 
     Example:
-        >>> roi_window([100.0, 50.0, 20.0, 10.0], padding=1.5)  # ROI centre (110, 55), side 30
+        >>> roi_window([100.0, 50.0, 20.0, 10.0], RoiConfig(padding=1.5))  # ROI centre (110, 55), side 30
         (93, 38, 128, 73)
     """
+    roi = RoiConfig() if roi is None else roi
+    padding, zoom_scale, zoom_shift, bbox_jitter = roi.padding, roi.zoom_scale, roi.zoom_shift, roi.bbox_jitter
     x, y, w, h = (float(v) for v in np.asarray(bbox, dtype=np.float64).reshape(4))
     if zoom_in:
         dev = np.array([zoom_shift * w, zoom_shift * h])

@@ -45,12 +45,11 @@ def test_window_sample_equals_the_full_frame_sample(small_dataset):
                 torch.from_numpy(fr["K"]),
                 torch.from_numpy(fr["bbox"]),
                 ds.metas[fr["obj_id"]],
+                roi=ds.roi,
                 zoom_in=True,
-                padding=ds.roi.padding,
                 generator=ds._generator(index, epoch),
                 scene_id=fr["scene_id"],
                 im_id=fr["im_id"],
-                **ROI,
             )
             for key in set(s) - {"quad", "mask", "nocs", "normals"}:
                 assert torch.equal(s[key], ref[key]), key

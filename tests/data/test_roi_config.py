@@ -23,7 +23,7 @@ def _defaults(fn) -> dict:
     return {f.name: params[f.name].default for f in fields(RoiConfig) if f.name in params}
 
 
-@pytest.mark.parametrize("fn", [make_sample, PolarPoseDataset, SimulatedPolarDataset, PolarDataModule])
+@pytest.mark.parametrize("fn", [PolarPoseDataset, SimulatedPolarDataset, PolarDataModule])
 def test_signature_defaults_are_the_config_defaults(fn):
     want = asdict(RoiConfig())
     got = {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in _defaults(fn).items()}
@@ -53,10 +53,10 @@ def test_square_and_window_match_make_sample():
         torch.rand(4, 3, 96, 128), torch.ones(96, 128, dtype=torch.bool), torch.zeros(3, 96, 128),
         torch.zeros(3, 96, 128), torch.eye(3), torch.tensor([0.0, 0.0, 0.5]),
         torch.tensor([[100.0, 0, 64], [0, 100.0, 48], [0, 0, 1]]), box, _meta(),
-        in_size=32, out_size=8, bbox_jitter=0.1, generator=gen(),
+        roi=roi, generator=gen(),
     )  # fmt: skip
     assert torch.equal(sample["roi_center"], center[0]) and torch.equal(sample["roi_size"], size[0])
-    assert roi.window(box.numpy()) == roi_window(box.numpy(), bbox_jitter=0.1)
+    assert roi.window(box.numpy()) == roi_window(box.numpy(), RoiConfig(bbox_jitter=0.1))
 
 
 def test_bad_sizes_name_the_arguments():
