@@ -117,6 +117,37 @@ def _demo_markdown(cfg: Any, before: Any, trained: Any, timings: dict[str, float
     )
 
 
+def _evaluate_untrained(cfg: Any, datamodule: Any, out: Path) -> Any:
+    """Evaluate the training run's initialisation (seeded as :func:`~pppkit.lit.run.run_train` seeds it)."""
+    import lightning as L
+
+    from pppkit.lit.data import object_info
+    from pppkit.lit.module import PPPLitModule
+    from pppkit.lit.run import evaluate_net
+
+    objects = object_info(datamodule)
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    untrained = PPPLitModule(
+        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp
+    )
+    return evaluate_net(untrained.net, datamodule, cfg.eval, cfg.pnp, out, objects=objects, meta={"model": "untrained"})
+
+
+def _plot_curve(metrics_csv: Path, path: Path, primary: str) -> Path | None:
+    """The learning curve of the training run (None when it logged nothing)."""
+    from pppkit.lit.curves import plot_learning_curve
+
+    if not metrics_csv.is_file():
+        return None
+    plot_learning_curve(
+        metrics_csv,
+        path,
+        val_key=f"val/{primary}/add_s@0.1d",
+        title="pppkit demo: training loss and validation ADD(-S)@0.1d",
+    )
+    return path if path.is_file() else None
+
+
 def run_demo(
     out_dir: str | Path = "outputs/demo",
     overrides: Sequence[str] = (),
@@ -133,14 +164,11 @@ def run_demo(
         threads: torch threads (default: every core; on a busy machine fewer threads than cores
             avoid the spin-waiting of oversubscribed OpenMP threads).
     """
-    import lightning as L
     import torch
     from hydra import compose, initialize_config_module
 
-    from pppkit.lit.curves import plot_learning_curve
-    from pppkit.lit.data import build_datamodule, ensure_dataset, object_info
-    from pppkit.lit.module import PPPLitModule
-    from pppkit.lit.run import evaluate_net, run_train
+    from pppkit.lit.data import build_datamodule, ensure_dataset
+    from pppkit.lit.run import run_train
 
     torch.set_num_threads(threads or max(1, os.cpu_count() or 1))
     out = Path(out_dir)
@@ -161,16 +189,9 @@ def run_demo(
     timings["render_s"] = time.perf_counter() - t0
 
     datamodule = build_datamodule(cfg.data, cfg.model.in_size, cfg.model.out_size, cfg.seed)
-    objects = object_info(datamodule)
     print("[demo] 2/4 evaluating the untrained network (the training run's initialisation)", flush=True)
     t0 = time.perf_counter()
-    L.seed_everything(cfg.seed, workers=True, verbose=False)  # the same initialisation as run_train's
-    untrained = PPPLitModule(
-        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp
-    )
-    before = evaluate_net(
-        untrained.net, datamodule, cfg.eval, cfg.pnp, out / "untrained", objects=objects, meta={"model": "untrained"}
-    )
+    before = _evaluate_untrained(cfg, datamodule, out / "untrained")
     timings["eval_untrained_s"] = time.perf_counter() - t0
 
     print(
@@ -186,17 +207,9 @@ def run_demo(
     after = trained.eval
     timings["total_s"] = time.perf_counter() - t_start
 
-    curve = out / "learning_curve.png"
-    metrics_csv = out / "train" / "logs" / "metrics.csv"
-    if metrics_csv.is_file():
-        plot_learning_curve(
-            metrics_csv,
-            curve,
-            val_key=f"val/{cfg.pnp.primary}/add_s@0.1d",
-            title="pppkit demo: training loss and validation ADD(-S)@0.1d",
-        )
     pictures = {k: str(v) for k, v in after.files.items() if k in ("overlays", "sheet")}
-    if curve.is_file():
+    curve = _plot_curve(out / "train" / "logs" / "metrics.csv", out / "learning_curve.png", str(cfg.pnp.primary))
+    if curve is not None:
         pictures["learning_curve"] = str(curve)
     md = _demo_markdown(cfg, before, trained, timings, pictures)
     out.mkdir(parents=True, exist_ok=True)
