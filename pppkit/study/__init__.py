@@ -15,7 +15,7 @@ learning curves (docs/study.md). The modules, one job each:
 - :mod:`~pppkit.study.resolvers`, :mod:`~pppkit.study.cli` — the entry point.
 """
 
-from pppkit.study.aggregate import FIGURES, SPREAD, aggregate_runs, read_run_figures, spread
+from pppkit.study.aggregate import FIGURES, SPREAD, aggregate_runs, compare_to_reference, read_run_figures, spread
 from pppkit.study.matrix import StudyRun, expand_study, merge_overrides, override_key, run_name, train_overrides
 from pppkit.study.outputs import write_study
 from pppkit.study.state import RUN_RECORD, RunState, last_checkpoint, read_run_record, run_state
@@ -28,6 +28,7 @@ __all__ = [
     "SPREAD",
     "StudyRun",
     "aggregate_runs",
+    "compare_to_reference",
     "expand_study",
     "format_spread",
     "last_checkpoint",

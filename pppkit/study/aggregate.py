@@ -12,7 +12,7 @@ from typing import Any
 from pppkit.study.matrix import StudyRun
 from pppkit.study.state import read_run_record
 
-__all__ = ["FIGURES", "SPREAD", "aggregate_runs", "read_run_figures", "spread"]
+__all__ = ["FIGURES", "SPREAD", "aggregate_runs", "compare_to_reference", "read_run_figures", "spread"]
 
 #: Figures taken from each run: name -> (section of report.json's summary, key). Recalls are in [0, 1].
 FIGURES: dict[str, tuple[str, str]] = {
@@ -131,3 +131,51 @@ def aggregate_runs(
         "missing": [r.name for r in runs if figures.get(r.name) is None],
         "steps": steps,
     }
+
+
+def compare_to_reference(
+    cells: Sequence[Mapping[str, Any]], reference: str, figure: str = "patch/add_s@0.1d"
+) -> list[dict[str, Any]]:
+    """Per object, each variant's ``figure`` against the ``reference`` variant's, over the finished seeds.
+
+    Args:
+        cells: the ``cells`` of :func:`aggregate_runs`.
+        reference: the variant the others are compared with (e.g. ``rgb``).
+        figure: the figure compared.
+
+    Returns:
+        One row per (object, variant other than the reference) where both have a finished seed:
+        ``object``, ``variant``, ``reference``, ``delta`` (mean minus the reference's mean),
+        ``n`` and ``n_reference`` (seeds), and ``separated``: every seed of one lies beyond every
+        seed of the other (``min > max`` or ``max < min``), i.e. the difference exceeds the seed
+        spread; False with a single seed on either side.
+
+    Example:
+        >>> fig = lambda *v: {"patch/add_s@0.1d": spread(list(v))}
+        >>> cells = [{"object": "fork", "variant": "rgb", "figures": fig(0.10, 0.12)},
+        ...          {"object": "fork", "variant": "full", "figures": fig(0.20, 0.18)}]
+        >>> row = compare_to_reference(cells, "rgb")[0]
+        >>> round(row["delta"], 3), row["separated"]
+        (0.08, True)
+    """
+    by_key = {(c["object"], c["variant"]): c["figures"].get(figure) for c in cells}
+    rows = []
+    for cell in cells:
+        obj, variant = cell["object"], cell["variant"]
+        ours, ref = by_key[(obj, variant)], by_key.get((obj, reference))
+        if variant == reference or not ours or not ref or not ours["n"] or not ref["n"]:
+            continue
+        several = ours["n"] > 1 and ref["n"] > 1
+        rows.append(
+            {
+                "object": obj,
+                "variant": variant,
+                "reference": reference,
+                "figure": figure,
+                "delta": ours["mean"] - ref["mean"],
+                "n": ours["n"],
+                "n_reference": ref["n"],
+                "separated": several and (ours["min"] > ref["max"] or ours["max"] < ref["min"]),
+            }
+        )
+    return rows

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from pppkit.study.aggregate import aggregate_runs, read_run_figures
+from pppkit.study.aggregate import aggregate_runs, compare_to_reference, read_run_figures
 from pppkit.study.matrix import expand_study
 from pppkit.study.plots import plot_study_bars, plot_study_curves
 from pppkit.study.tables import write_study_files
@@ -38,6 +38,8 @@ def write_study(
         "seeds": list(dict.fromkeys(r.seed for r in runs)),
     }
     summary["experiment"] = experiment
+    reference = study.get("reference") or next(iter(summary["study"]["variants"]), None)
+    summary["comparison"] = compare_to_reference(summary["cells"], reference) if reference else []
     bars = plot_study_bars(summary, study_dir / "study.png")
     curves = plot_study_curves(study_dir, runs, study_dir / "curves.png", val_key=val_key)
     files = write_study_files(study_dir, summary, [bars.name, curves.name])

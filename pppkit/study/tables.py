@@ -69,6 +69,22 @@ def study_markdown(summary: Mapping[str, Any], pictures: Sequence[str] = ()) -> 
             f"{format_spread(f.get('ransac/add_s@0.1d'), 100)} | {format_spread(f.get('normals/mean'))} | "
             f"{format_spread(f.get('normals/median'))} | {format_spread(f.get('normals/pct_11_25'))} |"
         )
+    if summary.get("comparison"):
+        ref = summary["comparison"][0]["reference"]
+        lines += [
+            "",
+            f"## Difference to `{ref}` (Patch-PnP ADD(-S)@0.1d, points)",
+            "",
+            "Separated: every seed of one variant lies beyond every seed of the other (needs two seeds on each side).",
+            "",
+            f"| object | variant | − {ref} | seeds | separated |",
+            "|---|---|---:|---:|---|",
+        ]
+        for row in summary["comparison"]:
+            lines.append(
+                f"| {row['object']} | {row['variant']} | {100 * row['delta']:+.1f} | {row['n']} vs {row['n_reference']} | "
+                f"{'yes' if row['separated'] else 'no'} |"
+            )
     lines += [
         "",
         "## Runs",

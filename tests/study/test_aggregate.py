@@ -89,6 +89,19 @@ def test_files_written_and_missing_runs_marked(fabricated):
     assert len(data["runs"]) == 12 and sum(r["finished"] for r in data["runs"]) == 9
 
 
+def test_difference_to_the_reference_variant(fabricated):
+    md = write_study(fabricated, STUDY, "demo")["md"].read_text()
+    assert "## Difference to `rgb` (Patch-PnP ADD(-S)@0.1d, points)" in md
+    assert "| cup | full | +25.0 | 2 vs 3 | yes |" in md  # 0.85 vs 0.60; every full seed above every rgb seed
+    assert "| fork | full | +35.0 | 1 vs 3 | no |" in md  # one seed: never called separated
+    flipped = write_study(fabricated, {**STUDY, "reference": "full"}, "demo")
+    rows = json.loads(flipped["json"].read_text())["comparison"]
+    assert [(r["object"], r["variant"], round(100 * r["delta"], 1)) for r in rows] == [
+        ("cup", "rgb", -25.0),
+        ("fork", "rgb", -35.0),
+    ]
+
+
 def test_unequal_steps_are_flagged(fabricated):
     record = json.loads((fabricated / "runs" / "cup-rgb-s0" / "run.json").read_text())
     record["global_step"] = 60

@@ -9,3 +9,4 @@ variants:
   rgb: [model=rgb]
   full: []
 seeds: [0, 1]
+reference: rgb         # the variant the others are compared with in study.md
