@@ -31,6 +31,28 @@ def _value(v: Any, scale: float = 1.0, digits: int = 1) -> str:
     return "–" if v is None else f"{scale * float(v):.{digits}f}"
 
 
+def _comparison_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The ``study.md`` section of :func:`~pppkit.study.aggregate.compare_to_reference` rows (none without rows)."""
+    if not rows:
+        return []
+    ref = rows[0]["reference"]
+    lines = [
+        "",
+        f"## Difference to `{ref}` (Patch-PnP ADD(-S)@0.1d, points)",
+        "",
+        "Separated: every seed of one variant lies beyond every seed of the other (needs two seeds on each side).",
+        "",
+        f"| object | variant | − {ref} | seeds | separated |",
+        "|---|---|---:|---:|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['object']} | {row['variant']} | {100 * row['delta']:+.1f} | {row['n']} vs {row['n_reference']} | "
+            f"{'yes' if row['separated'] else 'no'} |"
+        )
+    return lines
+
+
 def study_markdown(summary: Mapping[str, Any], pictures: Sequence[str] = ()) -> str:
     """The ``study.md`` text of an aggregated study (:func:`~pppkit.study.aggregate.aggregate_runs` plus ``study``, ``experiment``).
 
@@ -69,22 +91,7 @@ def study_markdown(summary: Mapping[str, Any], pictures: Sequence[str] = ()) -> 
             f"{format_spread(f.get('ransac/add_s@0.1d'), 100)} | {format_spread(f.get('normals/mean'))} | "
             f"{format_spread(f.get('normals/median'))} | {format_spread(f.get('normals/pct_11_25'))} |"
         )
-    if summary.get("comparison"):
-        ref = summary["comparison"][0]["reference"]
-        lines += [
-            "",
-            f"## Difference to `{ref}` (Patch-PnP ADD(-S)@0.1d, points)",
-            "",
-            "Separated: every seed of one variant lies beyond every seed of the other (needs two seeds on each side).",
-            "",
-            f"| object | variant | − {ref} | seeds | separated |",
-            "|---|---|---:|---:|---|",
-        ]
-        for row in summary["comparison"]:
-            lines.append(
-                f"| {row['object']} | {row['variant']} | {100 * row['delta']:+.1f} | {row['n']} vs {row['n_reference']} | "
-                f"{'yes' if row['separated'] else 'no'} |"
-            )
+    lines += _comparison_lines(summary.get("comparison") or [])
     lines += [
         "",
         "## Runs",
