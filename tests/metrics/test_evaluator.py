@@ -17,6 +17,27 @@ N = 12
 CYL = {"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}
 
 
+_UPDATE_KEYS = (
+    "obj_id",
+    "R_pred",
+    "t_pred",
+    "success",
+    "R_gt",
+    "t_gt",
+    "points",
+    "diameter",
+    "symmetric",
+    "sym_R",
+    "sym_t",
+    "K",
+)
+
+
+def _update(ev, method, data, sel):
+    """``ev.update`` with the rows ``sel`` of the synthetic data, positionally."""
+    ev.update(method, *(data[k][sel] for k in _UPDATE_KEYS), time_ms=data["time_ms"][sel])
+
+
 def _rz(theta):
     c, s = math.cos(theta), math.sin(theta)
     return torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=D)
@@ -75,27 +96,7 @@ def _feed(ev, data, method, batch, order=None):
     idx = torch.arange(N) if order is None else order
     for start in range(0, N, batch):
         sel = idx[start : start + batch]
-        ev.update(
-            method,
-            *(
-                data[k][sel]
-                for k in (
-                    "obj_id",
-                    "R_pred",
-                    "t_pred",
-                    "success",
-                    "R_gt",
-                    "t_gt",
-                    "points",
-                    "diameter",
-                    "symmetric",
-                    "sym_R",
-                    "sym_t",
-                    "K",
-                )
-            ),
-            time_ms=data["time_ms"][sel],
-        )
+        _update(ev, method, data, sel)
 
 
 def _normals(ev, data, batch):
@@ -162,27 +163,7 @@ def test_merged_states_equal_single_process():
     _feed(first, data, "patch", 4, order=idx[:6].repeat(1))  # samples 0..5
     for start in range(6, N, 3):
         sel = idx[start : start + 3]
-        second.update(
-            "patch",
-            *(
-                data[k][sel]
-                for k in (
-                    "obj_id",
-                    "R_pred",
-                    "t_pred",
-                    "success",
-                    "R_gt",
-                    "t_gt",
-                    "points",
-                    "diameter",
-                    "symmetric",
-                    "sym_R",
-                    "sym_t",
-                    "K",
-                )
-            ),
-            time_ms=data["time_ms"][sel],
-        )
+        _update(second, "patch", data, sel)
     second.merge_state(first)  # what DDP's "cat" reduction does
     assert json.dumps(second.to_json(), sort_keys=True) == json.dumps(full.to_json(), sort_keys=True)
 

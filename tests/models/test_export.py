@@ -114,14 +114,19 @@ def test_torch_export_round_trip(tmp_path):
     assert next(p for p in net.parameters() if p.ndim == 4).is_contiguous(memory_format=torch.channels_last)
 
 
-def test_export_refuses_bad_examples():
-    net = PPPNet(
+def _small_net() -> PPPNet:
+    """A PPP-Net small enough to export in a second (ROI 32 -> 8)."""
+    return PPPNet(
         encoder_depth=18,
         decoder_width=16,
         in_size=32,
         out_size=8,
         patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4),
     )
+
+
+def test_export_refuses_bad_examples():
+    net = _small_net()
     inputs = example_inputs(net, batch=2)
     with pytest.raises(ValueError, match="at least 2 ROIs"):
         export_program(net, example_inputs(net, batch=1))
@@ -138,13 +143,7 @@ def test_export_refuses_bad_examples():
 
 
 def test_pose_graph_matches_predictor_path():
-    net = PPPNet(
-        encoder_depth=18,
-        decoder_width=16,
-        in_size=32,
-        out_size=8,
-        patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4),
-    ).eval()
+    net = _small_net().eval()
     inputs = example_inputs(net, batch=2)
     with torch.no_grad():
         outs = dict(zip(output_names(net), PoseGraph(net)(*(inputs[k] for k in INPUT_NAMES))))
