@@ -2,12 +2,14 @@
 
 Per zoo object, renders ``--frames`` frames with the simulator (default noise and materials,
 ``--scale`` of the paper's camera), measures DOLP/AOLP with PolarPriors and fits η with
-estimate_refractive_index from the ground-truth normals: one fit per object over all its frames
-(``groups``) and the median of the per-frame fits. The plastic and ceramic (cup, teapot) use the
-mixed diffuse + specular model (and, for comparison, the single-reflection diffuse one), the
-glass bottle the diffuse model (its light is transmitted), metals (can, fork, knife) the specular
-one. The cup and the teapot are rendered a second time with their specular lobe off, which
-separates the estimator's accuracy from the bias of mixed reflection.
+estimate_refractive_index from the ground-truth normals, saturated pixels left out: one fit per
+object over all its frames (``groups``) and the median of the per-frame fits. The plastic and
+ceramic (cup, teapot) use the mixed diffuse + specular model (and, for comparison, the
+single-reflection diffuse one); the striped cup gets its albedo map, the texture rendered at the
+ground-truth pose like the normals (and, for comparison, the fit without it). The glass bottle
+uses the diffuse model (its light is transmitted), metals (can, fork, knife) the specular one.
+The cup and the teapot are rendered a second time with their specular lobe off, which separates
+the estimator's accuracy from the bias of mixed reflection.
 
 With ``--checkpoint`` (a pppkit-train checkpoint), the frames of the checkpoint's objects are
 rendered as its data were (``--camera-scale``, ``--rotation``, new seeds) and η is fitted
@@ -30,16 +32,17 @@ import time
 import numpy as np
 import torch
 
-from pppkit.polar import PolarPriors, estimate_refractive_index, view_directions
+from pppkit.polar import PolarPriors, estimate_refractive_index, saturated_pixels, view_directions
 from pppkit.sim import DEFAULT_CAMERA, OBJECT_NAMES, SceneConfig, get_object, render_frame
 
 KIND = {"diffuse": "mixed", "transparent": "diffuse", "metal": "specular"}
 
 
-def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
-    """Pooled and per-frame fits from GT normals; ms per frame of the fit and of PolarPriors."""
+def _fit_frames(frames, kind: str, with_albedo: bool = False) -> dict[str, float | int | bool | None]:
+    """Pooled and per-frame fits from GT normals (saturated pixels out; the mixed model with the
+    rendered albedo map when ``with_albedo``); ms per frame of the fit and of PolarPriors."""
     priors = PolarPriors(compile=False)
-    dolps, aolps, lums, normals, rays, masks, t_priors = [], [], [], [], [], [], []
+    dolps, aolps, lums, albedos, normals, rays, masks, t_priors = [], [], [], [], [], [], [], []
     for f in frames:
         quad = torch.from_numpy(f.quad)[None].double()
         t0 = time.perf_counter()
@@ -49,12 +52,15 @@ def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
         dolps.append(out.dolp)
         aolps.append(out.aolp)
         lums.append(priors.luminance(out.intensity))
+        if with_albedo:
+            albedos.append(priors.luminance(torch.from_numpy(f.components["albedo"])[None].double()))
         normals.append(torch.from_numpy(f.normals)[None].double())
         rays.append(view_directions(torch.from_numpy(f.K)[None].double(), h, w))
-        masks.append(torch.from_numpy(f.mask_visib)[None])
+        masks.append(torch.from_numpy(f.mask_visib)[None] & ~saturated_pixels(quad)[:, 0])
     cat = lambda xs: torch.cat(xs, 0)  # noqa: E731
     args = (cat(dolps), cat(normals), cat(rays), cat(masks), kind)
     measured = {"aolp": cat(aolps)} | ({"intensity": cat(lums)} if kind == "mixed" else {})
+    measured |= {"albedo": cat(albedos)} if with_albedo else {}
     one_group = torch.zeros(len(frames), dtype=torch.long)
     t0 = time.perf_counter()
     per = estimate_refractive_index(*args, **measured)
@@ -71,6 +77,9 @@ def _fit_frames(frames, kind: str) -> dict[str, float | int | bool | None]:
         "eta_median_per_frame": round(statistics.median(good), 4) if good else None,
         "frames_determined": len(good),
         "pixels": int(pooled.num_informative[0]),
+        "saturated_fraction": round(
+            1.0 - sum(int(m.sum()) for m in masks) / sum(int(f.mask_visib.sum()) for f in frames), 4
+        ),
         "fit_ms_per_frame": round(t_fit * 1e3, 1),
         "priors_ms_per_frame": round(statistics.median(t_priors) * 1e3, 1),
     } | ({} if kind == "mixed" else {"eta_pooled_dolp_only": magnitude})
@@ -164,14 +173,19 @@ def main() -> None:
     for name in args.objects:
         obj = get_object(name)
         kind = KIND[obj.material.kind]
-        frames = [render_frame(obj, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)]
-        entry = {"kind": obj.material.kind, "model": kind, "eta_priors": obj.eta}
-        entry |= _fit_frames(frames, kind)
+        frames = [
+            render_frame(obj, seed=(0, obj.obj_id, i), camera=camera, return_components=True)
+            for i in range(args.frames)
+        ]
+        textured = kind == "mixed" and obj.material.texture is not None
+        entry = {"kind": obj.material.kind, "model": kind, "albedo_map": textured, "eta_priors": obj.eta}
+        entry |= _fit_frames(frames, kind, with_albedo=textured)
         entry["delta_eta"] = _delta(entry, obj.eta)
-        if kind == "mixed":  # the single-reflection diffuse model on the same frames
-            single = _fit_frames(frames, "diffuse")
-            entry["diffuse_model"] = {k: single[k] for k in ("eta_pooled", "residual_pooled", "eta_median_per_frame")}
-            entry["diffuse_model"]["delta_eta"] = _delta(single, obj.eta)
+        compare = {"diffuse_model": "diffuse"} | ({"without_albedo_map": "mixed"} if textured else {})
+        for key, other in compare.items() if kind == "mixed" else ():  # other models on the same frames
+            single = _fit_frames(frames, other)
+            entry[key] = {k: single[k] for k in ("eta_pooled", "residual_pooled", "eta_median_per_frame")}
+            entry[key]["delta_eta"] = _delta(single, obj.eta)
         if obj.material.kind == "metal":
             entry["render_ior"] = [obj.material.render_ior.real, obj.material.render_ior.imag]
         if obj.material.kind == "diffuse":  # the same frames with the specular lobe off

@@ -21,7 +21,7 @@ from pppkit.data.samples import RoiConfig, clip_window
 from pppkit.geometry import coordinate_map, crop_roi, roi_intrinsics
 from pppkit.lit.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.lit.inference import METHODS, RoiPrediction, predict_rois
-from pppkit.polar import PolarPriors, demosaic, sensor_counts, view_directions
+from pppkit.polar import PolarPriors, demosaic, saturated_pixels, sensor_counts, view_directions
 
 __all__ = ["Predictor", "RawImageOptions", "image_to_quad"]
 
@@ -253,10 +253,10 @@ class Predictor:
         """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
 
         The first pass of an explicit two-pass η estimate (see docs/polarisation.md): the network's
-        normals and mask (logit > 0) at the objects' current ``eta``, the DOLP, AOLP and luminance
+        normals and mask (logit > 0, less the cells with a saturated input pixel) at the objects' current ``eta``, the DOLP, AOLP and luminance
         intensity of the ROI quadruplet averaged down to the output grid (averaging the images
         averages the Stokes vectors, which are linear), and the viewing rays of the output grid.
-        Fit with ``estimate_refractive_index(**inputs, kind="mixed")`` (untextured dielectrics; the
+        Fit with ``estimate_refractive_index(**inputs, kind="mixed")`` (dielectrics, textured ones with ``albedo=``; the
         single-reflection kinds take every input but ``intensity``), optionally pooled over frames
         with ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
 
@@ -267,10 +267,17 @@ class Predictor:
             dict with ``dolp``, ``aolp``, ``intensity`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
             :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool, ``s`` the output size.
         """
-        batch = self.make_batch(image_to_quad(image, **image_options), K, boxes, obj_ids)
+        full = image_to_quad(image, **image_options)
+        batch = self.make_batch(full, K, boxes, obj_ids)
         out = predict_rois(self.net, batch, (), self.ransac).output
         quad, s = batch["quad"], self.out_size
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
+        # an output cell that samples a clipped image pixel has a wrong pooled Stokes vector
+        boxes_t = torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
+        sat = self._crop(
+            saturated_pixels(full.float()[None])[0].float(), boxes_t, batch["roi_center"], batch["roi_size"]
+        )
+        clipped = torch.nn.functional.adaptive_max_pool2d(sat, s).to(self.device) > 0
         priors = PolarPriors(compile=False)
         pol = priors(pooled, batch["eta"])
         rays = view_directions(roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s), s, s)
@@ -280,5 +287,5 @@ class Predictor:
             "intensity": priors.luminance(pol.intensity),
             "normals": out.normals,
             "view_dirs": rays,
-            "mask": out.mask_logits > 0,
+            "mask": (out.mask_logits > 0) & ~clipped,
         }

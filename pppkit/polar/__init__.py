@@ -26,6 +26,7 @@ from .stokes import (
     dolp,
     intensities_from_stokes,
     mirror_angles,
+    saturated_pixels,
     stokes_from_intensities,
     unpolarised_intensity,
 )
@@ -58,6 +59,7 @@ __all__ = [
     "render_polarisation",
     "rotate_from_optical_axis",
     "rotate_to_optical_axis",
+    "saturated_pixels",
     "sensor_counts",
     "sphere_normals",
     "stokes_from_intensities",

@@ -83,11 +83,11 @@ def _sh_basis(normals: Tensor) -> Tensor:
 
 
 def _mixed_design(
-    eta_pix: Tensor, s2: Tensor, c: Tensor, inv_intensity: Tensor, basis: Tensor
+    eta_pix: Tensor, s2: Tensor, c: Tensor, shading_scale: Tensor, basis: Tensor
 ) -> tuple[Tensor, Tensor]:
     """Design ``(N, 9)`` and offset ``ρ_s (N,)`` of the mixed model ``ρ = design · coef − ρ_s``."""
     rho_d, rho_s = _dolp_diffuse_sc(s2, c, eta_pix), _dolp_specular_sc(s2, c, eta_pix)
-    weight = (1.0 - _reflectance_sc(s2, c, eta_pix)) * (rho_d + rho_s) * inv_intensity
+    weight = (1.0 - _reflectance_sc(s2, c, eta_pix)) * (rho_d + rho_s) * shading_scale
     return weight[:, None] * basis, rho_s
 
 
@@ -103,7 +103,7 @@ def _least_squares_per_image(design: Tensor, target: Tensor, image: Tensor, num_
 
 class _PixelModel(NamedTuple):
     """The DOLP model of the informative pixels: ``data`` is ``(ρ, sin²θ, cos θ)``, for the mixed
-    model followed by ``(1 / S0, SH basis)``; ``image`` maps each pixel to its image."""
+    model followed by ``(albedo / S0, SH basis)``; ``image`` maps each pixel to its image."""
 
     kind: str
     image: Tensor
@@ -111,8 +111,8 @@ class _PixelModel(NamedTuple):
 
     def coefficients(self, eta_pix: Tensor, data: tuple[Tensor, ...]) -> Tensor:
         """The mixed model's shading coefficients ``(B, 9)`` at per-pixel ``eta_pix``."""
-        rho, s2, c, inv_intensity, basis = data
-        design, rho_s = _mixed_design(eta_pix, s2, c, inv_intensity, basis)
+        rho, s2, c, shading_scale, basis = data
+        design, rho_s = _mixed_design(eta_pix, s2, c, shading_scale, basis)
         return _least_squares_per_image(design, rho + rho_s, self.image, self.num_images)
 
     def predict(self, eta_pix: Tensor, data: tuple[Tensor, ...], coef: Tensor | None = None) -> Tensor:
@@ -154,6 +154,7 @@ def estimate_refractive_index(
     *,
     aolp: Tensor | None = None,
     intensity: Tensor | None = None,
+    albedo: Tensor | None = None,
     groups: Tensor | None = None,
     eta_range: tuple[float, float] = (1.0, 3.0),
     grid_size: int = 41,
@@ -176,16 +177,19 @@ def estimate_refractive_index(
       The diffuse shading is ``I_d = (1 − R(θ, η)) Σ_k c_k Y_k(n)``: Fresnel transmission times a
       Lambertian irradiance, which order-2 spherical harmonics ``Y_k`` of the normal describe
       (Ramamoorthi & Hanrahan 2001), with 9 coefficients per image (its lighting and a uniform
-      albedo) fitted by least squares for every η. Untextured objects only: a texture makes
-      the albedo vary across the image.
+      albedo) fitted by least squares for every η. A textured object needs its ``albedo`` map
+      (relative, any scale; e.g. the textured model rendered at the pose): the shading is then
+      ``I_d = (1 − R) a(x) Σ_k c_k Y_k(n)``. Without it the texture reads as shading the
+      spherical harmonics cannot follow, and the fit is biased or undetermined.
 
     With ``aolp`` the measured value is the DOLP projected on the normal's azimuth, ``ρ cos 2(φ − α)``
     (diffuse, mixed) or ``−ρ cos 2(φ − α)`` (specular): unbiased by noise (DOLP itself is a
     magnitude, biased upward where the polarisation is weak) and negative where the other
-    reflection dominates. Pixels enter the fit when in ``mask``, finite (and of positive intensity)
+    reflection dominates. Pixels enter the fit when in ``mask``, finite (and of positive intensity and albedo)
     and of zenith in [min_zenith, max_zenith] (near-fronto-parallel pixels carry almost no
-    information on η; grazing ones have unreliable normals). Gradients flow to ``dolp``, ``aolp``,
-    ``intensity``, ``normals`` and ``view_dirs`` (implicit function theorem).
+    information on η; grazing ones have unreliable normals); leave saturated pixels
+    (:func:`~pppkit.polar.saturated_pixels`) out of ``mask``, their DOLP is wrong. Gradients flow to
+    ``dolp``, ``aolp``, ``intensity``, ``albedo``, ``normals`` and ``view_dirs`` (implicit function theorem).
 
     Args:
         dolp: (B, H, W) or (B, 1, H, W) measured DOLP.
@@ -195,6 +199,8 @@ def estimate_refractive_index(
         kind: ``"diffuse"``, ``"specular"`` or ``"mixed"`` reflection model.
         aolp: (B, H, W) or (B, 1, H, W) measured AOLP (radians), optional (recommended; required by ``"mixed"``).
         intensity: (B, H, W) or (B, 1, H, W) measured intensity S0 (any scale), ``"mixed"`` only.
+        albedo: (B, H, W) or (B, 1, H, W) relative diffuse albedo (luminance, any scale; pixels
+            <= 0 are left out), ``"mixed"`` only; None = uniform.
         groups: (B,) int64 group of each image: images of one group share one η (an object seen
             in several images); None = one η per image.
         eta_range: (low, high) search range, 1 <= low < high.
@@ -225,8 +231,9 @@ def estimate_refractive_index(
         raise ValueError(f"kind must be one of {_KINDS}, got {kind!r}")
     if kind == "mixed" and (aolp is None or intensity is None):
         raise ValueError("kind='mixed' needs aolp= and intensity= (the specular part is what S0 leaves)")
-    if kind != "mixed" and intensity is not None:
-        raise ValueError(f"intensity is used by kind='mixed' only, got it with kind={kind!r}")
+    for name, given in (("intensity", intensity), ("albedo", albedo)):
+        if kind != "mixed" and given is not None:
+            raise ValueError(f"{name} is used by kind='mixed' only, got it with kind={kind!r}")
     check_floating(check_shape(normals, "normals", ("B", 3, "H", "W")), "normals")
     b, _, h, w = normals.shape
     lo, hi = (float(e) for e in eta_range)
@@ -239,7 +246,9 @@ def estimate_refractive_index(
     if not 0.0 <= min_zenith < max_zenith < math.pi / 2:
         raise ValueError(f"need 0 <= min_zenith < max_zenith < pi/2, got {min_zenith}, {max_zenith}")
     gids, num_groups = _check_groups(groups, b)
-    data, keep = _informative_pixels(dolp, normals, view_dirs, mask, kind, aolp, intensity, (min_zenith, max_zenith))
+    data, keep = _informative_pixels(
+        dolp, normals, view_dirs, mask, kind, aolp, intensity, albedo, (min_zenith, max_zenith)
+    )
     image = keep.nonzero()[:, 0]
     gid = gids.to(keep.device)[image]
     count = torch.bincount(gid, minlength=num_groups)
@@ -268,10 +277,11 @@ def _informative_pixels(
     kind: str,
     aolp: Tensor | None,
     intensity: Tensor | None,
+    albedo: Tensor | None,
     zenith_range: tuple[float, float],
 ) -> tuple[tuple[Tensor, ...], Tensor]:
     """Checked inputs → the :class:`_PixelModel` data of the informative pixels (the measured,
-    projected DOLP, sin²θ, cos θ, each ``(N,)``; for the mixed model also 1 / S0 and the SH
+    projected DOLP, sin²θ, cos θ, each ``(N,)``; for the mixed model also albedo / S0 and the SH
     basis of the normal) and their ``(B, H, W)`` mask."""
     b, _, h, w = normals.shape
     rho = _as_map(dolp, "dolp")
@@ -296,8 +306,15 @@ def _informative_pixels(
     if s0.shape != rho.shape:
         raise ValueError(f"intensity {tuple(intensity.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
     keep = keep & torch.isfinite(s0.detach()) & (s0.detach() > 0)
+    a = s0.new_ones(()) if albedo is None else _as_map(albedo, "albedo")
+    if albedo is not None:
+        if a.shape != rho.shape:
+            raise ValueError(f"albedo {tuple(albedo.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
+        keep = keep & torch.isfinite(a.detach()) & (a.detach() > 0)
     unit = normals / torch.linalg.vector_norm(normals, dim=1, keepdim=True).clamp_min(1e-12)
-    return (rho[keep], s2[keep], c[keep], 1.0 / s0[keep], _sh_basis(unit.permute(0, 2, 3, 1)[keep])), keep
+    # the diffuse part is albedo × smooth shading, relative to S0 (selected first: S0 is 0 off the object)
+    shading_scale = a.expand_as(s0)[keep] / s0[keep]
+    return (rho[keep], s2[keep], c[keep], shading_scale, _sh_basis(unit.permute(0, 2, 3, 1)[keep])), keep
 
 
 def _minimise(

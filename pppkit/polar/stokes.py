@@ -29,6 +29,7 @@ __all__ = [
     "dolp",
     "intensities_from_stokes",
     "mirror_angles",
+    "saturated_pixels",
     "stokes_from_intensities",
     "unpolarised_intensity",
 ]
@@ -205,3 +206,29 @@ def unpolarised_intensity(stokes: Tensor) -> Tensor:
     """
     _check_stack(stokes, 3, "stokes")
     return 0.5 * stokes[:, 0]
+
+
+def saturated_pixels(intensities: Tensor, full_scale: float = 1.0) -> Tensor:
+    """Pixels where any polariser image of any channel reached the sensor's full scale.
+
+    A clipped image breaks the sinusoid ``I(a)`` the Stokes vector is fitted to, so DOLP and AOLP
+    are wrong there (clipping lowers the brightest image: the DOLP comes out too low); leave these
+    pixels out of anything that reads the polarisation quantitatively, e.g. the ``mask`` of
+    :func:`~pppkit.polar.estimate_refractive_index`.
+
+    Args:
+        intensities: (B, N, C, H, W) polariser images (the quadruplet), in units of ``full_scale``.
+        full_scale: the value a saturated sample has (1 for images normalised to [0, 1]).
+
+    Returns:
+        (B, 1, H, W) bool.
+
+    Example:
+        >>> quad = torch.tensor([1.0, 0.5, 0.2, 0.5]).view(1, 4, 1, 1, 1).expand(1, 4, 3, 1, 2)
+        >>> saturated_pixels(quad).shape, bool(saturated_pixels(quad).all())
+        (torch.Size([1, 1, 1, 2]), True)
+    """
+    _check_stack(intensities, None, "intensities")
+    if intensities.ndim != 5:
+        raise ValueError(f"intensities must be (B, N, C, H, W), got {tuple(intensities.shape)}")
+    return (intensities.detach() >= full_scale).any(dim=1).any(dim=1, keepdim=True)

@@ -53,7 +53,8 @@ class Frame:
         px_count_all, px_count_visib, visib_fract: BOP ``scene_gt_info`` statistics.
         bits: quantisation of ``quad``; raw: ``(H, W)`` mosaic when requested.
         components: per-pixel noise-free parts when ``return_components``: ``diffuse``, ``specular``
-            (3, H, W) radiance, ``diffuse_dolp``, ``specular_dolp`` (H, W), ``stokes`` (3, 3, H, W), ``gain``.
+            (3, H, W) radiance, ``albedo`` (3, H, W) of the target (its texture or material; 0
+            elsewhere), ``diffuse_dolp``, ``specular_dolp`` (H, W), ``stokes`` (3, 3, H, W), ``gain``.
     """
 
     quad: np.ndarray
@@ -140,14 +141,29 @@ def _ground_truth(vis: Visibility, shaded: ShadedImage, camera: Camera) -> dict[
     }
 
 
+def _target_albedo(scene: Scene, shaded: ShadedImage, camera: Camera) -> np.ndarray:
+    """``(3, H, W)`` float32 albedo (metals, glass: tint) of the visible target: its texture or its material's; 0 elsewhere."""
+    out = np.zeros((3, camera.height * camera.width), np.float32)
+    texture = scene.object_texture
+    colour = np.asarray(scene.obj.material.albedo, np.float32)[None]
+    out[:, shaded.pix] = (colour if texture is None else texture(shaded.target_points)).T
+    return out.reshape(3, camera.height, camera.width)
+
+
 def _components(
-    shaded: ShadedImage, stokes: torch.Tensor, dolp_maps: dict[str, torch.Tensor], gain: float, camera: Camera
+    scene: Scene,
+    shaded: ShadedImage,
+    stokes: torch.Tensor,
+    dolp_maps: dict[str, torch.Tensor],
+    gain: float,
+    camera: Camera,
 ) -> dict[str, np.ndarray]:
     """The noise-free parts of a frame (``Frame.components``)."""
     H, W = camera.height, camera.width
     return {
         "diffuse": shaded.diffuse.reshape(-1, H, W),
         "specular": shaded.specular.reshape(-1, H, W),
+        "albedo": _target_albedo(scene, shaded, camera),
         "stokes": stokes[0].numpy(),
         "diffuse_dolp": dolp_maps["diffuse_dolp"][0, 0].numpy(),
         "specular_dolp": dolp_maps["specular_dolp"][0, 0].numpy(),
@@ -191,7 +207,7 @@ def render_scene(
         **_ground_truth(vis, shaded, camera),
         bits=config.bits,
         raw=None if config.mosaic is None else mosaic_raw(quad, config.mosaic),
-        components=_components(shaded, stokes, dolp_maps, gain, camera) if return_components else {},
+        components=_components(scene, shaded, stokes, dolp_maps, gain, camera) if return_components else {},
     )
 
 

@@ -68,3 +68,25 @@ def test_inputs_on_the_output_grid_recover_eta_of_a_rendered_sphere():
     # a quarter-pixel shift of the rays gives a residual of 0.006; averaging the Stokes vectors of
     # each 4x4 block of a curved surface biases η by about 0.013
     assert bool(fit.determined) and float(fit.residual) < 0.002 and abs(float(fit.eta) - 1.6) < 0.02, fit
+
+
+def test_cells_with_a_saturated_roi_pixel_leave_the_mask():
+    K = torch.tensor([[[300.0, 0.0, 95.5], [0.0, 300.0, 79.5], [0.0, 0.0, 1.0]]])
+    n, rays, mask = sphere_normals(160, 192, K, center=CENTER, radius=RADIUS)
+    light = mask.float().expand(1, 3, 160, 192)
+    quad = render_polarisation(n, rays, 1.6, light, torch.zeros_like(light))[0]
+    ys, xs = torch.nonzero(mask[0, 0], as_tuple=True)
+    box = [[float(xs.min()), float(ys.min()), float(xs.max() - xs.min() + 1), float(ys.max() - ys.min() + 1)]]
+    predictor = _predictor()
+    left = quad.clone()
+    left[..., : int(xs.float().mean())] = 1.0  # the image left of the ROI's centre clipped
+    for image, expect in ((quad, "all"), (left, "right"), (torch.ones_like(quad), "none")):
+        got = predictor.refractive_index_inputs(image, K[0], box, [1])["mask"][0, 0]
+        net = predictor(image, K[0], box, [1]).output.mask_logits[0, 0] > 0
+        assert not bool((got & ~net).any())  # only ever removes cells
+        if expect == "all":
+            assert torch.equal(got, net)
+        elif expect == "none":  # every cell that samples the image (the ROI reaches past the image)
+            assert not bool(got[4:12, 2:12].any())
+        else:  # the clipped left half of the ROI is out (rows inside the image), the right half stays
+            assert not bool(got[4:12, :7].any()) and torch.equal(got[:, 9:], net[:, 9:])

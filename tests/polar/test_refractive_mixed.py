@@ -21,16 +21,23 @@ def _shading(n: torch.Tensor) -> torch.Tensor:
     return (basis * torch.tensor(SH, dtype=n.dtype).view(1, 9, 1, 1)).sum(1, keepdim=True).clamp_min(0.0)
 
 
+def _sphere(size: int):
+    return sphere_normals(size, size, K, center=(0.0, 0.0, 2.2), radius=1.0, dtype=torch.float64)
+
+
+def _albedo(n: torch.Tensor, stripes: float) -> torch.Tensor:
+    """(1, 3, H, W) coloured albedo, striped by ``1 ± stripes`` across the sphere."""
+    albedo = torch.tensor([0.7, 0.5, 0.3], dtype=torch.float64).view(1, 3, 1, 1)
+    return albedo * (1.0 + stripes * torch.sign(torch.sin(40.0 * n[:, 1:2])))
+
+
 def _mixed_scene(eta: float, size: int = 64, specular_gain: float = 0.15, albedo_stripes: float = 0.0, seed: int = 0):
     """A sphere whose diffuse part is Fresnel-transmitted SH irradiance (a coloured albedo, optionally
     striped) and whose specular part is a non-smooth, per-pixel random share of it."""
-    n, rays, mask = sphere_normals(size, size, K, center=(0.0, 0.0, 2.2), radius=1.0, dtype=torch.float64)
+    n, rays, mask = _sphere(size)
     cos_v = (-(n * rays).sum(1, keepdim=True)).clamp(0, 1)
     transmit = 1.0 - torch.from_numpy(fresnel_reflectance(cos_v.numpy(), eta))
-    albedo = torch.tensor([0.7, 0.5, 0.3], dtype=torch.float64).view(1, 3, 1, 1)
-    if albedo_stripes:
-        albedo = albedo * (1.0 + albedo_stripes * torch.sign(torch.sin(40.0 * n[:, 1:2])))
-    diffuse = transmit * albedo * _shading(n) * mask
+    diffuse = transmit * _albedo(n, albedo_stripes) * _shading(n) * mask
     g = torch.Generator().manual_seed(seed)
     specular = specular_gain * torch.rand(1, 1, size, size, generator=g, dtype=torch.float64) ** 2 * mask
     quad = render_polarisation(n, rays, eta, diffuse, specular.expand(1, 3, size, size))
@@ -68,6 +75,32 @@ def test_mixed_model_flags_a_textured_albedo_as_not_described():
     assert not bool(fit.determined) or abs(float(fit.eta) - 1.5) > 1e-3
 
 
+@pytest.mark.parametrize("eta", [1.35, 1.5])
+def test_the_albedo_map_lets_the_mixed_model_recover_eta_on_a_textured_object(eta):
+    dolp, aolp, intensity, n, rays, mask = _mixed_scene(eta, albedo_stripes=0.6)
+    albedo = PolarPriors(compile=False).luminance(_albedo(n, 0.6))
+    for scale in (1.0, 3.0):  # relative: any scale
+        fit = estimate_refractive_index(
+            dolp, n, rays, mask, "mixed", aolp=aolp, intensity=intensity, albedo=scale * albedo
+        )
+        assert bool(fit.determined) and abs(float(fit.eta) - eta) < 1e-6 and float(fit.residual) < 1e-6
+
+
+def test_pixels_without_albedo_are_left_out_and_bad_albedo_is_refused():
+    dolp, aolp, intensity, n, rays, mask = _mixed_scene(1.5, size=32)
+    albedo = torch.ones_like(intensity)
+    full = estimate_refractive_index(dolp, n, rays, mask, "mixed", aolp=aolp, intensity=intensity, albedo=albedo)
+    half = albedo.clone()
+    half[..., :16] = 0.0
+    part = estimate_refractive_index(dolp, n, rays, mask, "mixed", aolp=aolp, intensity=intensity, albedo=half)
+    assert 0 < int(part.num_informative) < int(full.num_informative)
+    assert abs(float(part.eta) - 1.5) < 1e-6
+    with pytest.raises(ValueError, match="albedo"):
+        estimate_refractive_index(dolp, n, rays, mask, "diffuse", aolp=aolp, albedo=albedo)
+    with pytest.raises(ValueError, match="albedo"):
+        estimate_refractive_index(dolp, n, rays, mask, "mixed", aolp=aolp, intensity=intensity, albedo=albedo[..., :4])
+
+
 def test_mixed_model_needs_aolp_and_intensity_and_only_it_takes_intensity():
     dolp, aolp, intensity, n, rays, mask = _mixed_scene(1.5, size=8)
     with pytest.raises(ValueError, match="intensity"):
@@ -85,12 +118,14 @@ def test_mixed_model_gradcheck_float64():
     rng = np.random.default_rng(3)
     dolp = (dolp + 0.002 * torch.from_numpy(rng.standard_normal(dolp.shape))).clamp_min(0)
 
-    def eta_of(rho, phi, s0, normals):
+    albedo = 1.0 + 0.1 * torch.from_numpy(rng.random(intensity.shape))
+
+    def eta_of(rho, phi, s0, a, normals):
         fit = estimate_refractive_index(
-            rho, normals, rays, mask, "mixed", aolp=phi, intensity=s0, delta=0.01, min_pixels=5
+            rho, normals, rays, mask, "mixed", aolp=phi, intensity=s0, albedo=a, delta=0.01, min_pixels=5
         )
         assert bool(fit.determined)
         return fit.eta
 
-    inputs = tuple(x.clone().requires_grad_(True) for x in (dolp, aolp, intensity, n))
+    inputs = tuple(x.clone().requires_grad_(True) for x in (dolp, aolp, intensity, albedo, n))
     assert gradcheck(eta_of, inputs, eps=1e-6, atol=1e-5, fast_mode=True)

@@ -10,6 +10,7 @@ from pppkit.polar import (
     dolp,
     intensities_from_stokes,
     mirror_angles,
+    saturated_pixels,
     stokes_from_intensities,
     unpolarised_intensity,
 )
@@ -137,3 +138,26 @@ def test_shape_and_type_errors():
         dolp(torch.rand(1, 4, 2, 2))
     with pytest.raises(TypeError, match="floating"):
         stokes_from_intensities(torch.ones(1, 4, 1, 2, 2, dtype=torch.int64))
+
+
+def test_saturated_pixels_flags_any_clipped_polariser_image_of_any_channel():
+    quad = torch.full((2, 4, 3, 2, 3), 0.4)
+    quad[0, 2, 1, 1, 2] = 1.0  # one sample of one channel of the 90° image at full scale
+    quad[1, 0, :, 0, 0] = 0.7
+    sat = saturated_pixels(quad)
+    assert sat.shape == (2, 1, 2, 3) and sat.dtype == torch.bool
+    assert sat.nonzero().tolist() == [[0, 0, 1, 2]]
+    assert saturated_pixels(quad, full_scale=0.7).nonzero().tolist() == [[0, 0, 1, 2], [1, 0, 0, 0]]
+
+
+def test_clipping_lowers_the_dolp_that_saturated_pixels_flags():
+    stokes = torch.tensor([1.6, 0.6, 0.0]).view(1, 3, 1, 1, 1)  # DOLP 0.375, I(0°) = 1.1
+    quad = intensities_from_stokes(stokes)
+    clipped = quad.clamp(max=1.0)
+    assert bool(saturated_pixels(clipped).all()) and not bool(saturated_pixels(quad, full_scale=1.2).any())
+    assert float(dolp(stokes_from_intensities(clipped))) < float(dolp(stokes)) - 0.04
+
+
+def test_saturated_pixels_needs_a_five_dimensional_stack():
+    with pytest.raises(ValueError, match=r"\(B, N, C, H, W\)"):
+        saturated_pixels(torch.zeros(1, 4, 2, 2))

@@ -80,7 +80,7 @@ def test_frame_digest(name, seed):
 
 VARIANTS = {
     # upright views, 16 bits, mosaic, noise-free components: the branches the defaults skip
-    "upright16_mosaic_components": "fbe217a3a69b5779",
+    "upright16_mosaic_components": "a11e1d99ebcf528d",
     "float_no_noise_clutter": "5e1e227a8da39ba4",
 }
 

@@ -343,3 +343,25 @@ def test_upright_scenes_keep_the_sampled_elevation_range():
     assert min(uniform) < 0.0  # uniform rotations also show the object from below
     with pytest.raises(ValueError, match="rotation"):
         SceneConfig(rotation="tabletop")
+
+
+def _jumps(image: np.ndarray, mask: np.ndarray) -> int:
+    """Horizontal neighbours in ``mask`` whose (3, H, W) image luminance differs by more than 30 %."""
+    lum = image.mean(0)
+    both = mask[:, 1:] & mask[:, :-1]
+    return int((np.abs(np.diff(lum, axis=1))[both] > 0.3 * lum[:, 1:][both]).sum())
+
+
+def test_the_albedo_component_is_the_texture_the_diffuse_radiance_carries():
+    cup = render_frame("cup", seed=0, camera=SMALL, return_components=True)
+    albedo, diffuse, m = cup.components["albedo"], cup.components["diffuse"], cup.mask_visib
+    assert albedo.shape == diffuse.shape and not albedo[:, ~m].any() and bool((albedo[:, m] > 0).all())
+    assert len(np.unique(albedo[0, m])) == 2  # two-colour stripes
+    # dividing the albedo out leaves the smooth Fresnel-transmitted irradiance
+    shading = diffuse / np.where(albedo > 0, albedo, 1.0)
+    assert _jumps(diffuse, m) > 20 and _jumps(shading, m) < 0.15 * _jumps(diffuse, m)  # left: creases, the handle
+    teapot = render_frame("teapot", seed=0, camera=SMALL, return_components=True)
+    colour = np.asarray(get_object("teapot").material.albedo, np.float32)
+    np.testing.assert_array_equal(
+        teapot.components["albedo"][:, teapot.mask_visib].T, np.broadcast_to(colour, (int(teapot.mask_visib.sum()), 3))
+    )
