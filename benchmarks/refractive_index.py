@@ -14,7 +14,8 @@ the estimator's accuracy from the bias of mixed reflection.
 With ``--checkpoint`` (a pppkit-train checkpoint), the frames of the checkpoint's objects are
 rendered as its data were (``--camera-scale``, ``--rotation``, new seeds) and η is fitted
 from the network's predicted normals and mask on its output grid (the ROI quadruplet pooled to it);
-then the poses with the estimated and the true η are compared (ADD(-S) recall at 0.1 d).
+then the poses with the estimated and the true η are compared (ADD(-S) recall at 0.1 d). A textured
+object's albedo map is pooled to the output grid the same way (``albedo=``).
 
 Prints ONE JSON line. Usage:
 ``python benchmarks/refractive_index.py [--frames 4] [--scale 0.5] [--checkpoint PATH]``.
@@ -107,11 +108,20 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
     for info in ckpt["hyper_parameters"]["objects"]:
         obj = get_object(info["name"])
         predictor = Predictor(ckpt)
-        rendered = [render_frame(obj, seed=(777, obj.obj_id, i), camera=camera, config=config) for i in range(frames)]
+        rendered = [
+            render_frame(obj, seed=(777, obj.obj_id, i), camera=camera, config=config, return_components=True)
+            for i in range(frames)
+        ]
         rendered = [f for f in rendered if f.px_count_visib > 0]
-        inputs = [predictor.refractive_index_inputs(f.quad, f.K, [f.bbox_visib], [obj.obj_id]) for f in rendered]
-        poses_true = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
         kind = KIND[obj.material.kind]
+        textured = kind == "mixed" and obj.material.texture is not None
+        inputs = [
+            predictor.refractive_index_inputs(
+                f.quad, f.K, [f.bbox_visib], [obj.obj_id], albedo=f.components["albedo"] if textured else None
+            )
+            for f in rendered
+        ]
+        poses_true = [predictor(f.quad, f.K, [f.bbox_visib], [obj.obj_id]).poses["patch"] for f in rendered]
         names = [k for k in inputs[0] if kind == "mixed" or k != "intensity"]
         fit = estimate_refractive_index(
             **{k: torch.cat([x[k] for x in inputs]) for k in names},
@@ -121,9 +131,10 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         entry = {
             "frames": len(rendered),
             "eta_true": obj.eta,
-            "eta_from_gt_normals": _fit_frames(rendered, kind)["eta_pooled"],
+            "eta_from_gt_normals": _fit_frames(rendered, kind, with_albedo=textured)["eta_pooled"],
             "eta_from_pred_normals": _num(fit.eta[0]),
             "std": _num(fit.std[0]),
+            "residual": _num(fit.residual[0]),
             "pixels": int(fit.num_informative[0]),
             "determined": bool(fit.determined[0]),
         }

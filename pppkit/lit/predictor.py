@@ -248,6 +248,7 @@ class Predictor:
         K: Tensor | np.ndarray,
         boxes: Any,
         obj_ids: Any,
+        albedo: Tensor | np.ndarray | None = None,
         **image_options: Unpack[RawImageOptions],
     ) -> dict[str, Tensor]:
         """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
@@ -262,23 +263,29 @@ class Predictor:
 
         Args:
             image, K, boxes, obj_ids, image_options: as :meth:`__call__`.
+            albedo: :math:`(C, H, W)` or :math:`(H, W)` albedo map of the image (a textured object's
+                model rendered at its pose; colour maps are reduced to luminance), returned on the
+                output grid as ``albedo`` for the mixed model; None = not returned.
 
         Returns:
-            dict with ``dolp``, ``aolp``, ``intensity`` :math:`(N, 1, s, s)`, ``normals``, ``view_dirs``
-            :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool, ``s`` the output size.
+            dict with ``dolp``, ``aolp``, ``intensity`` (and ``albedo``) :math:`(N, 1, s, s)`,
+            ``normals``, ``view_dirs`` :math:`(N, 3, s, s)` and ``mask`` :math:`(N, 1, s, s)` bool,
+            ``s`` the output size.
         """
         full = image_to_quad(image, **image_options)
         batch = self.make_batch(full, K, boxes, obj_ids)
         out = predict_rois(self.net, batch, (), self.ransac).output
         quad, s = batch["quad"], self.out_size
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
-        # an output cell that samples a clipped image pixel has a wrong pooled Stokes vector
-        boxes_t = torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
-        sat = self._crop(
-            saturated_pixels(full.float()[None])[0].float(), boxes_t, batch["roi_center"], batch["roi_size"]
-        )
-        clipped = torch.nn.functional.adaptive_max_pool2d(sat, s).to(self.device) > 0
         priors = PolarPriors(compile=False)
+        boxes_t = torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
+        window = (boxes_t, batch["roi_center"].cpu(), batch["roi_size"].cpu())
+        # an output cell that samples a clipped image pixel has a wrong pooled Stokes vector
+        sat = self._crop(saturated_pixels(full.float()[None])[0].float(), *window)
+        clipped = torch.nn.functional.adaptive_max_pool2d(sat, s).to(self.device) > 0
+        extra = (
+            {} if albedo is None else {"albedo": self._albedo_on_grid(albedo, window, priors, tuple(full.shape[-2:]))}
+        )
         pol = priors(pooled, batch["eta"])
         rays = view_directions(roi_intrinsics(batch["K"], batch["roi_center"], batch["roi_size"], s), s, s)
         return {
@@ -288,4 +295,17 @@ class Predictor:
             "normals": out.normals,
             "view_dirs": rays,
             "mask": (out.mask_logits > 0) & ~clipped,
-        }
+        } | extra
+
+    def _albedo_on_grid(
+        self, albedo: Tensor | np.ndarray, window: tuple[Tensor, ...], priors: PolarPriors, size: tuple[int, int]
+    ) -> Tensor:
+        """``(N, 1, s, s)`` luminance of an ``(C, H, W)`` / ``(H, W)`` albedo map, cropped like the ROIs and averaged to the output grid."""
+        a = torch.as_tensor(np.asarray(albedo, dtype=np.float32))
+        a = a[None] if a.ndim == 2 else a
+        if a.ndim != 3 or tuple(a.shape[1:]) != size:
+            raise ValueError(
+                f"albedo: expected (C, {size[0]}, {size[1]}) or {size} like the image, got {tuple(a.shape)}"
+            )
+        lum = priors.luminance(a[None])[0] if a.shape[0] > 1 else a
+        return torch.nn.functional.adaptive_avg_pool2d(self._crop(lum, *window), self.out_size).to(self.device)

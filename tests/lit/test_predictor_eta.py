@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from pppkit.lit.predictor import Predictor
@@ -90,3 +91,25 @@ def test_cells_with_a_saturated_roi_pixel_leave_the_mask():
             assert not bool(got[4:12, 2:12].any())
         else:  # the clipped left half of the ROI is out (rows inside the image), the right half stays
             assert not bool(got[4:12, :7].any()) and torch.equal(got[:, 9:], net[:, 9:])
+
+
+def test_an_albedo_map_comes_back_on_the_output_grid_as_luminance():
+    K = torch.tensor([[[300.0, 0.0, 95.5], [0.0, 300.0, 79.5], [0.0, 0.0, 1.0]]])
+    n, rays, mask = sphere_normals(160, 192, K, center=CENTER, radius=RADIUS)
+    light = mask.float().expand(1, 3, 160, 192)
+    quad = render_polarisation(n, rays, 1.6, light, torch.zeros_like(light))[0]
+    box = [[70.0, 50.0, 60.0, 60.0]]  # its ROI (1.5 x the box) lies inside the image
+    predictor = _predictor()
+    assert "albedo" not in predictor.refractive_index_inputs(quad, K[0], box, [1])
+    colour = torch.tensor([0.2, 0.4, 0.6]).view(3, 1, 1).expand(3, 160, 192)
+    left = torch.where(torch.arange(192) < 100, 1.0, 3.0).expand(160, 192)  # 1 left of x = 100, 3 right
+    got = predictor.refractive_index_inputs(quad, K[0], box, [1], albedo=colour)["albedo"]
+    lum = 0.2126 * 0.2 + 0.7152 * 0.4 + 0.0722 * 0.6  # Rec. 709, the priors' luminance
+    torch.testing.assert_close(got, torch.full((1, 1, 16, 16), lum))
+    half = predictor.refractive_index_inputs(quad, K[0], box, [1], albedo=left)["albedo"][0, 0]
+    assert bool((half[:, :3] == 1.0).all()) and bool((half[:, -3:] == 3.0).all())
+    inputs = predictor.refractive_index_inputs(quad, K[0], box, [1], albedo=left)
+    fit = estimate_refractive_index(**inputs, kind="mixed", min_pixels=1)  # the mixed model takes them all
+    assert fit.eta.shape == (1,)
+    with pytest.raises(ValueError, match="albedo"):
+        predictor.refractive_index_inputs(quad, K[0], box, [1], albedo=left[:, :100])
