@@ -89,6 +89,11 @@ def image_to_quad(
     return x.float() * (default_scale if scale is None else float(scale))
 
 
+def _as_boxes(boxes: Any) -> Tensor:
+    """``(N, 4)`` float32 xywh boxes from any array-like of boxes."""
+    return torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
+
+
 def _check_boxes(boxes: Tensor, height: int, width: int) -> None:
     """Raise ``ValueError`` naming the first box ``(x, y, w, h)`` that is not finite, has no area or lies outside the image."""
     for i, box in enumerate(boxes.tolist()):
@@ -160,7 +165,7 @@ class Predictor:
             ValueError: naming the argument: a box outside the image or empty, an unknown object id,
                 a quadruplet of the wrong shape.
         """
-        boxes_t = torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
+        boxes_t = _as_boxes(boxes)
         ids = [int(i) for i in np.asarray(obj_ids).reshape(-1)]
         if len(ids) != boxes_t.shape[0]:
             raise ValueError(f"obj_ids: expected {boxes_t.shape[0]} ids (one per box), got {len(ids)}")
@@ -254,12 +259,14 @@ class Predictor:
         """The inputs of :func:`~pppkit.polar.estimate_refractive_index` per ROI, on the network's output grid.
 
         The first pass of an explicit two-pass η estimate (see docs/polarisation.md): the network's
-        normals and mask (logit > 0, less the cells with a saturated input pixel) at the objects' current ``eta``, the DOLP, AOLP and luminance
-        intensity of the ROI quadruplet averaged down to the output grid (averaging the images
-        averages the Stokes vectors, which are linear), and the viewing rays of the output grid.
-        Fit with ``estimate_refractive_index(**inputs, kind="mixed")`` (dielectrics, textured ones with ``albedo=``; the
-        single-reflection kinds take every input but ``intensity``), optionally pooled over frames
-        with ``groups``; set ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
+        normals and mask (logit > 0, less the cells that sample a saturated image pixel) at the
+        objects' current ``eta``, the DOLP, AOLP and luminance intensity of the ROI quadruplet
+        averaged down to the output grid (averaging the images averages the Stokes vectors, which
+        are linear), and the viewing rays of the output grid. Fit with
+        ``estimate_refractive_index(**inputs, kind="mixed")`` (dielectrics, textured ones with
+        ``albedo=``; the single-reflection kinds take every input but ``intensity`` and ``albedo``),
+        optionally pooled over frames with ``groups``; set ``predictor.objects[obj_id]["eta"]`` to
+        a determined fit and predict again.
 
         Args:
             image, K, boxes, obj_ids, image_options: as :meth:`__call__`.
@@ -278,8 +285,7 @@ class Predictor:
         quad, s = batch["quad"], self.out_size
         pooled = torch.nn.functional.adaptive_avg_pool2d(quad.flatten(1, 2), s).view(*quad.shape[:3], s, s)
         priors = PolarPriors(compile=False)
-        boxes_t = torch.as_tensor(np.asarray(boxes, dtype=np.float32)).reshape(-1, 4)
-        window = (boxes_t, batch["roi_center"].cpu(), batch["roi_size"].cpu())
+        window = (_as_boxes(boxes), batch["roi_center"].cpu(), batch["roi_size"].cpu())
         # an output cell that samples a clipped image pixel has a wrong pooled Stokes vector
         sat = self._crop(saturated_pixels(full.float()[None])[0].float(), *window)
         clipped = torch.nn.functional.adaptive_max_pool2d(sat, s).to(self.device) > 0

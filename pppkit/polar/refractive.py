@@ -306,8 +306,10 @@ def _informative_pixels(
     if s0.shape != rho.shape:
         raise ValueError(f"intensity {tuple(intensity.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
     keep = keep & torch.isfinite(s0.detach()) & (s0.detach() > 0)
-    a = s0.new_ones(()) if albedo is None else _as_map(albedo, "albedo")
-    if albedo is not None:
+    if albedo is None:
+        a = s0.new_ones(())
+    else:
+        a = _as_map(albedo, "albedo")
         if a.shape != rho.shape:
             raise ValueError(f"albedo {tuple(albedo.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
         keep = keep & torch.isfinite(a.detach()) & (a.detach() > 0)
