@@ -7,9 +7,10 @@ object over all its frames (``groups``) and the median of the per-frame fits. Th
 ceramic (cup, teapot) use the mixed diffuse + specular model (and, for comparison, the
 single-reflection diffuse one); the striped cup gets its albedo map, the texture rendered at the
 ground-truth pose like the normals (and, for comparison, the fit without it). The glass bottle
-uses the diffuse model (its light is transmitted), metals (can, fork, knife) the specular one.
-The cup and the teapot are rendered a second time with their specular lobe off, which separates
-the estimator's accuracy from the bias of mixed reflection.
+uses the transmitted model with four interfaces (a thin-walled hollow vessel; the
+single-interface diffuse model beside it), metals (can, fork, knife) the specular one. The cup,
+the teapot and the bottle are rendered a second time with their specular lobe (the bottle: its
+front reflection) off, which separates the estimator's accuracy from the bias of mixed reflection.
 
 With ``--checkpoint`` (a pppkit-train checkpoint), the frames of the checkpoint's objects are
 rendered as its data were (``--camera-scale``, ``--rotation``, new seeds) and η is fitted
@@ -36,12 +37,14 @@ import torch
 from pppkit.polar import PolarPriors, estimate_refractive_index, saturated_pixels, view_directions
 from pppkit.sim import DEFAULT_CAMERA, OBJECT_NAMES, SceneConfig, get_object, render_frame
 
-KIND = {"diffuse": "mixed", "transparent": "diffuse", "metal": "specular"}
+KIND = {"diffuse": "mixed", "transparent": "transmitted", "metal": "specular"}
+INTERFACES = 4  # the zoo's transparent object is a thin-walled hollow bottle: two walls, four surfaces
 
 
 def _fit_frames(frames, kind: str, with_albedo: bool = False) -> dict[str, float | int | bool | None]:
     """Pooled and per-frame fits from GT normals (saturated pixels out; the mixed model with the
-    rendered albedo map when ``with_albedo``); ms per frame of the fit and of PolarPriors."""
+    rendered albedo map when ``with_albedo``; the transmitted one with INTERFACES); ms per frame
+    of the fit and of PolarPriors."""
     priors = PolarPriors(compile=False)
     dolps, aolps, lums, albedos, normals, rays, masks, t_priors = [], [], [], [], [], [], [], []
     for f in frames:
@@ -62,14 +65,15 @@ def _fit_frames(frames, kind: str, with_albedo: bool = False) -> dict[str, float
     args = (cat(dolps), cat(normals), cat(rays), cat(masks), kind)
     measured = {"aolp": cat(aolps)} | ({"intensity": cat(lums)} if kind == "mixed" else {})
     measured |= {"albedo": cat(albedos)} if with_albedo else {}
+    model = {"interfaces": INTERFACES} if kind == "transmitted" else {}
     one_group = torch.zeros(len(frames), dtype=torch.long)
     t0 = time.perf_counter()
-    per = estimate_refractive_index(*args, **measured)
+    per = estimate_refractive_index(*args, **measured, **model)
     t_fit = (time.perf_counter() - t0) / len(frames)
-    pooled = estimate_refractive_index(*args, **measured, groups=one_group)
+    pooled = estimate_refractive_index(*args, **measured, **model, groups=one_group)
     good = per.eta[per.determined].tolist()
     if kind != "mixed":  # the DOLP magnitude without the AOLP projection (the mixed model needs the AOLP)
-        magnitude = _num(estimate_refractive_index(*args, groups=one_group).eta[0])
+        magnitude = _num(estimate_refractive_index(*args, **model, groups=one_group).eta[0])
     return {
         "eta_pooled": _num(pooled.eta[0]),
         "std_pooled": _num(pooled.std[0]),
@@ -126,6 +130,7 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         fit = estimate_refractive_index(
             **{k: torch.cat([x[k] for x in inputs]) for k in names},
             kind=kind,
+            **({"interfaces": INTERFACES} if kind == "transmitted" else {}),
             groups=torch.zeros(len(rendered), dtype=torch.long),
         )
         entry = {
@@ -193,19 +198,28 @@ def main() -> None:
         entry |= _fit_frames(frames, kind, with_albedo=textured)
         entry["delta_eta"] = _delta(entry, obj.eta)
         compare = {"diffuse_model": "diffuse"} | ({"without_albedo_map": "mixed"} if textured else {})
-        for key, other in compare.items() if kind == "mixed" else ():  # other models on the same frames
+        for key, other in compare.items() if kind in ("mixed", "transmitted") else ():  # other models, same frames
             single = _fit_frames(frames, other)
             entry[key] = {k: single[k] for k in ("eta_pooled", "residual_pooled", "eta_median_per_frame")}
             entry[key]["delta_eta"] = _delta(single, obj.eta)
         if obj.material.kind == "metal":
             entry["render_ior"] = [obj.material.render_ior.real, obj.material.render_ior.imag]
-        if obj.material.kind == "diffuse":  # the same frames with the specular lobe off
+        if obj.material.kind != "metal":  # the same frames with the specular lobe (front reflection) off
             matte = dataclasses.replace(obj, material=dataclasses.replace(obj.material, specular=0.0))
             fit = _fit_frames(
-                [render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)], "diffuse"
+                [render_frame(matte, seed=(0, obj.obj_id, i), camera=camera) for i in range(args.frames)],
+                "transmitted" if kind == "transmitted" else "diffuse",
             )
             entry["specular_off"] = {
-                k: fit[k] for k in ("eta_pooled", "std_pooled", "eta_median_per_frame", "eta_pooled_dolp_only")
+                k: fit[k]
+                for k in (
+                    "eta_pooled",
+                    "std_pooled",
+                    "residual_pooled",
+                    "determined_pooled",
+                    "eta_median_per_frame",
+                    "eta_pooled_dolp_only",
+                )
             }
             entry["specular_off"]["delta_eta"] = _delta(fit, obj.eta)
         result["objects"][name] = entry

@@ -8,6 +8,7 @@ from .fresnel import (
     dolp_diffuse_max,
     dolp_specular,
     dolp_specular_complex,
+    dolp_transmitted,
     zenith_from_dolp_diffuse,
     zenith_from_dolp_specular,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "dolp_diffuse_max",
     "dolp_specular",
     "dolp_specular_complex",
+    "dolp_transmitted",
     "estimate_refractive_index",
     "intensities_from_stokes",
     "mirror_angles",

@@ -25,6 +25,7 @@ __all__ = [
     "dolp_diffuse_max",
     "dolp_specular",
     "dolp_specular_complex",
+    "dolp_transmitted",
     "zenith_from_dolp_diffuse",
     "zenith_from_dolp_specular",
 ]
@@ -47,6 +48,15 @@ def _dolp_specular_sc(s2: Tensor, c: Tensor, eta: float | Tensor) -> Tensor:
     q = torch.sqrt(eta * eta - s2)
     qc = q * c
     return 2.0 * s2 * qc / (qc * qc + s2 * s2)
+
+
+def _dolp_transmitted_sc(s2: Tensor, c: Tensor, eta: float | Tensor, interfaces: int) -> Tensor:
+    """DOLP after ``interfaces`` equal-angle transmissions from sin²θ and cosθ (eta already broadcast).
+
+    One transmission leaves ``T_p / T_s = (1 + ρ_d) / (1 − ρ_d)``; the ratios multiply, so
+    ``ρ_k = tanh(k atanh ρ_d)``.
+    """
+    return torch.tanh(interfaces * torch.atanh(_dolp_diffuse_sc(s2, c, eta)))
 
 
 def _reflectance_sc(s2: Tensor, c: Tensor, eta: float | Tensor) -> Tensor:
@@ -94,6 +104,43 @@ def dolp_specular(zenith: Tensor, eta: float | Tensor) -> Tensor:
     eta = as_eta(eta, zenith)
     s = torch.sin(zenith)
     return _dolp_specular_sc(s * s, torch.cos(zenith), eta)
+
+
+def dolp_transmitted(zenith: Tensor, eta: float | Tensor, interfaces: int = 2) -> Tensor:
+    """DOLP of light transmitted through ``interfaces`` surfaces, each crossed at the zenith θ.
+
+    Unpolarised light crossing one interface leaves it polarised in the plane of incidence with
+    ``(T_p − T_s) / (T_p + T_s)``, which is the diffuse DOLP (``interfaces=1`` is dolp_diffuse).
+    Each further crossing multiplies the ratio ``T_p / T_s`` again (planes of incidence aligned), so
+    ``ρ_k = tanh(k atanh ρ_d)``. A straight ray through a sphere, a cylinder or a thin parallel
+    wall meets entry and exit surfaces at the same angle, so a solid glass body of revolution seen
+    across its axis has 2 interfaces and a thin-walled hollow vessel (a bottle) 4.
+
+    Args:
+        zenith: (B, ...) angle θ in [0, π/2] radians between the front normal and the viewing ray.
+        eta: refractive index > 1: float, (B,) or a tensor broadcastable to ``zenith``.
+        interfaces: number of surfaces the light crosses (>= 1).
+
+    Returns:
+        (B, ...) DOLP in [0, 1).
+
+    Example:
+        >>> z = torch.tensor(1.2, dtype=torch.float64)
+        >>> bool(torch.isclose(dolp_transmitted(z, 1.5, 1), dolp_diffuse(z, 1.5)))
+        True
+        >>> round(dolp_transmitted(torch.tensor(torch.pi / 2), 1.5, 4).item(), 4)
+        0.9249
+    """
+    _check_float(zenith, "zenith")
+    eta = as_eta(eta, zenith)
+    s = torch.sin(zenith)
+    return _dolp_transmitted_sc(s * s, torch.cos(zenith), eta, _check_interfaces(interfaces))
+
+
+def _check_interfaces(interfaces: int) -> int:
+    if isinstance(interfaces, bool) or not isinstance(interfaces, int) or interfaces < 1:
+        raise ValueError(f"interfaces must be an int >= 1, got {interfaces!r}")
+    return interfaces
 
 
 def dolp_diffuse_max(eta: float | Tensor) -> float | Tensor:

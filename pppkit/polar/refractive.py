@@ -23,13 +23,12 @@ from pppkit._checks import check_floating, check_shape
 
 from ._math import tracks_grad
 from .forward import _ray_frame_angles
-from .fresnel import _dolp_diffuse_sc, _dolp_specular_sc, _reflectance_sc
+from .fresnel import _check_interfaces, _dolp_diffuse_sc, _dolp_specular_sc, _dolp_transmitted_sc, _reflectance_sc
 from .normals import _as_map, _check_dirs
 
 __all__ = ["RefractiveIndexFit", "estimate_refractive_index"]
 
-_MODELS = {"diffuse": _dolp_diffuse_sc, "specular": _dolp_specular_sc}
-_KINDS = ("diffuse", "specular", "mixed")
+_KINDS = ("diffuse", "specular", "transmitted", "mixed")
 _SH_SIZE = 9  # order-2 spherical harmonics: the mixed model's shading coefficients per image
 
 
@@ -108,6 +107,7 @@ class _PixelModel(NamedTuple):
     kind: str
     image: Tensor
     num_images: int
+    interfaces: int
 
     def coefficients(self, eta_pix: Tensor, data: tuple[Tensor, ...]) -> Tensor:
         """The mixed model's shading coefficients ``(B, 9)`` at per-pixel ``eta_pix``."""
@@ -117,8 +117,12 @@ class _PixelModel(NamedTuple):
 
     def predict(self, eta_pix: Tensor, data: tuple[Tensor, ...], coef: Tensor | None = None) -> Tensor:
         """Model DOLP ``(N,)`` at per-pixel ``eta_pix``; the mixed model fits its coefficients unless given."""
-        if self.kind != "mixed":
-            return _MODELS[self.kind](data[1], data[2], eta_pix)
+        if self.kind == "diffuse":
+            return _dolp_diffuse_sc(data[1], data[2], eta_pix)
+        if self.kind == "specular":
+            return _dolp_specular_sc(data[1], data[2], eta_pix)
+        if self.kind == "transmitted":
+            return _dolp_transmitted_sc(data[1], data[2], eta_pix, self.interfaces)
         design, rho_s = _mixed_design(eta_pix, *data[1:])
         coef = self.coefficients(eta_pix, data) if coef is None else coef
         return (design * coef[self.image]).sum(1) - rho_s
@@ -150,8 +154,9 @@ def estimate_refractive_index(
     normals: Tensor,
     view_dirs: Tensor | None = None,
     mask: Tensor | None = None,
-    kind: Literal["diffuse", "specular", "mixed"] = "diffuse",
+    kind: Literal["diffuse", "specular", "transmitted", "mixed"] = "diffuse",
     *,
+    interfaces: int | None = None,
     aolp: Tensor | None = None,
     intensity: Tensor | None = None,
     albedo: Tensor | None = None,
@@ -172,6 +177,11 @@ def estimate_refractive_index(
     minimises ``Σ huber(ρ_measured − ρ_model(θ, η), delta)`` over η in ``eta_range``. Models:
 
     - ``"diffuse"``: dolp_diffuse; ``"specular"``: dolp_specular (single reflection).
+    - ``"transmitted"``: dolp_transmitted, light seen through a transparent body across
+      ``interfaces`` surfaces at the front zenith (2 for solid glass, 4 for a thin-walled vessel).
+      The front surface's own reflection of the surroundings is polarised across it and lowers
+      the DOLP by an amount that depends on the surroundings; where it is strong the fit is biased
+      or undetermined (docs/polarisation.md).
     - ``"mixed"`` (dielectrics; needs ``aolp`` and ``intensity``): every pixel is a diffuse part
       ``I_d`` plus a specular part ``S0 − I_d`` polarised across it, ``ρ = (I_d ρ_d − (S0 − I_d) ρ_s) / S0``.
       The diffuse shading is ``I_d = (1 − R(θ, η)) Σ_k c_k Y_k(n)``: Fresnel transmission times a
@@ -183,7 +193,7 @@ def estimate_refractive_index(
       spherical harmonics cannot follow, and the fit is biased or undetermined.
 
     With ``aolp`` the measured value is the DOLP projected on the normal's azimuth, ``ρ cos 2(φ − α)``
-    (diffuse, mixed) or ``−ρ cos 2(φ − α)`` (specular): unbiased by noise (DOLP itself is a
+    (diffuse, transmitted, mixed) or ``−ρ cos 2(φ − α)`` (specular): unbiased by noise (DOLP itself is a
     magnitude, biased upward where the polarisation is weak) and negative where the other
     reflection dominates. Pixels enter the fit when in ``mask``, finite (and of positive intensity and albedo)
     and of zenith in [min_zenith, max_zenith] (near-fronto-parallel pixels carry almost no
@@ -196,7 +206,8 @@ def estimate_refractive_index(
         normals: (B, 3, H, W) camera-frame normals (normalised here; zero = background).
         view_dirs: (B, 3, H, W) unit viewing rays (view_directions); None = orthographic.
         mask: (B, H, W) or (B, 1, H, W) bool pixels of the object; None = non-zero normals.
-        kind: ``"diffuse"``, ``"specular"`` or ``"mixed"`` reflection model.
+        kind: ``"diffuse"``, ``"specular"``, ``"transmitted"`` or ``"mixed"`` model.
+        interfaces: surfaces crossed by the light, ``"transmitted"`` only (>= 1; None = 2).
         aolp: (B, H, W) or (B, 1, H, W) measured AOLP (radians), optional (recommended; required by ``"mixed"``).
         intensity: (B, H, W) or (B, 1, H, W) measured intensity S0 (any scale), ``"mixed"`` only.
         albedo: (B, H, W) or (B, 1, H, W) relative diffuse albedo (luminance, any scale; pixels
@@ -231,9 +242,13 @@ def estimate_refractive_index(
         raise ValueError(f"kind must be one of {_KINDS}, got {kind!r}")
     if kind == "mixed" and (aolp is None or intensity is None):
         raise ValueError("kind='mixed' needs aolp= and intensity= (the specular part is what S0 leaves)")
-    for name, given in (("intensity", intensity), ("albedo", albedo)):
-        if kind != "mixed" and given is not None:
-            raise ValueError(f"{name} is used by kind='mixed' only, got it with kind={kind!r}")
+    for name, given, owner in (
+        ("intensity", intensity, "mixed"),
+        ("albedo", albedo, "mixed"),
+        ("interfaces", interfaces, "transmitted"),
+    ):
+        if kind != owner and given is not None:
+            raise ValueError(f"{name} is used by kind={owner!r} only, got it with kind={kind!r}")
     check_floating(check_shape(normals, "normals", ("B", 3, "H", "W")), "normals")
     b, _, h, w = normals.shape
     lo, hi = (float(e) for e in eta_range)
@@ -252,7 +267,7 @@ def estimate_refractive_index(
     image = keep.nonzero()[:, 0]
     gid = gids.to(keep.device)[image]
     count = torch.bincount(gid, minlength=num_groups)
-    model = _PixelModel(kind, image, b)
+    model = _PixelModel(kind, image, b, _check_interfaces(2 if interfaces is None else interfaces))
 
     def loss(eta: Tensor, data: tuple[Tensor, ...]) -> Tensor:  # (G,) -> (G,)
         return _group_sum(_huber(data[0] - model.predict(eta[gid], data), delta), gid, num_groups)

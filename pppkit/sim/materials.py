@@ -28,7 +28,8 @@ class Material:
         texture: procedural texture multiplying ``albedo``: ``None``, ``"stripes"``, ``"checker"``,
             ``"noise"`` or ``"label"`` (a printed band about the model z axis with no rotational
             symmetry: a labelled body of revolution is not symmetric).
-        specular: weight of the specular lobe of a diffuse material (1 = physical Fresnel weight).
+        specular: weight of the specular lobe of a diffuse material and of the front reflection of a
+            transparent one (1 = physical Fresnel weight; 0 = none, e.g. a dark surround).
         roughness: angular blur (radians) of the environment seen in the specular lobe.
 
     Example:

@@ -194,7 +194,7 @@ def _shade_transparent(
     d = surface.d
     rs0, rp0 = fresnel_rs_rp(_view_cos(surface), eta)
     F = (0.5 * (rs0 + rp0))[:, None].astype(np.float32)
-    specular = F * _mirror_radiance(scene, surface, material.roughness)
+    specular = material.specular * F * _mirror_radiance(scene, surface, material.roughness)
     t_s, t_p = 1.0 - rs0, 1.0 - rp0
     absorb = np.ones((len(d), 3))
     ray_d, _ = _refract(d, surface.normals, 1.0 / eta)

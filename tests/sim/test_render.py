@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
@@ -365,3 +367,15 @@ def test_the_albedo_component_is_the_texture_the_diffuse_radiance_carries():
     np.testing.assert_array_equal(
         teapot.components["albedo"][:, teapot.mask_visib].T, np.broadcast_to(colour, (int(teapot.mask_visib.sum()), 3))
     )
+
+
+def test_the_front_reflection_of_glass_follows_the_specular_weight():
+    """specular=0 leaves a transparent target only its transmitted light, whose DOLP is unchanged."""
+    bottle = get_object("bottle")
+    dark = replace(bottle, material=replace(bottle.material, specular=0.0))
+    lit, unlit = (render_frame(o, seed=4, camera=SMALL, return_components=True) for o in (bottle, dark))
+    m = lit.mask_visib
+    assert lit.components["specular"][:, m].mean() > 0.01 * lit.components["diffuse"][:, m].mean()
+    assert not unlit.components["specular"][:, m].any()
+    np.testing.assert_array_equal(unlit.components["diffuse"], lit.components["diffuse"])
+    np.testing.assert_array_equal(unlit.components["diffuse_dolp"], lit.components["diffuse_dolp"])
