@@ -264,7 +264,8 @@ class Predictor:
         averaged down to the output grid (averaging the images averages the Stokes vectors, which
         are linear), and the viewing rays of the output grid. Fit with
         ``estimate_refractive_index(**inputs, kind="mixed")`` (dielectrics, textured ones with
-        ``albedo=``; the single-reflection kinds take every input but ``intensity`` and ``albedo``),
+        ``albedo=``; the single-path kinds, diffuse, specular and transmitted, take every input but
+        ``intensity`` and ``albedo``),
         optionally pooled over frames with ``groups``; set ``predictor.objects[obj_id]["eta"]`` to
         a determined fit and predict again.
 
