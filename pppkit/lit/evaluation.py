@@ -237,6 +237,7 @@ def evaluate(
             c["success"].append(res.success.cpu())
         if pred.output.normals is not None:
             evaluator.update_normals(batch["obj_id"], pred.output.normals, batch["normals"], batch["mask"])
+        evaluator.update_masks(batch["obj_id"], pred.output.mask_logits.sigmoid(), batch["mask"])
         pictures.add(batch, pred, primary)
         seen += B
 

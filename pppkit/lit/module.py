@@ -191,6 +191,7 @@ class PPPLitModule(L.LightningModule):
             )
         if pred.output.normals is not None:
             self.val_metrics.update_normals(batch["obj_id"], pred.output.normals, batch["normals"], batch["mask"])
+        self.val_metrics.update_masks(batch["obj_id"], pred.output.mask_logits.sigmoid(), batch["mask"])
 
     def on_validation_epoch_end(self) -> None:
         # PoseEvaluator is a torchmetrics Metric: compute() gathers the states of all ranks, so
@@ -238,10 +239,10 @@ def _with_defaults(cfg: Mapping[str, Any] | None, paper: Mapping[str, Any]) -> d
 
 
 def metric_summary(result: Mapping[str, Any]) -> dict[str, float]:
-    """Scalars to log from ``PoseEvaluator.compute()``: each solver's mean over objects, and the normal errors.
+    """Scalars to log from ``PoseEvaluator.compute()``: each solver's mean over objects, the normal errors and the mask head's figures.
 
-    Keys ``<method>/<figure>`` (e.g. ``patch/add_s@0.1d``, ``ransac/re_median``) and ``normals/<figure>``;
-    NaN figures (no successful estimate, no normals head) are left out.
+    Keys ``<method>/<figure>`` (e.g. ``patch/add_s@0.1d``, ``ransac/re_median``), ``normals/<figure>``
+    and ``mask/<figure>`` (e.g. ``mask/iou``); NaN figures (no successful estimate, no normals head) are left out.
 
     Example:
         >>> metric_summary({"methods": {"patch": {"objects": {}, "mean": {"add_s@0.1d": 0.25, "re_mean": float("nan")}}},
@@ -250,4 +251,5 @@ def metric_summary(result: Mapping[str, Any]) -> dict[str, float]:
     """
     flat = {f"{m}/{k}": v for m, r in result["methods"].items() for k, v in flatten_metrics(r["mean"]).items()}
     flat.update({f"normals/{k}": v for k, v in flatten_metrics(result["normals"]["all"]).items()})
+    flat.update({f"mask/{k}": v for k, v in flatten_metrics(result.get("masks", {}).get("all", {})).items()})
     return {k: v for k, v in flat.items() if not math.isnan(v)}

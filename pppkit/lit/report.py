@@ -91,6 +91,19 @@ def _normals_table(normals: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _masks_table(masks: Mapping[str, Any]) -> str:
+    lines = [
+        "| object | ROIs | IoU (%) | predicted cells | GT cells | empty predictions (%) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, s in [*masks["objects"].items(), ("**all**", masks["all"])]:
+        lines.append(
+            f"| {name} | {s.get('rois', 0)} | {_pct(s.get('iou'))} | {_num(s.get('pred_cells'), '.1f')} | "
+            f"{_num(s.get('gt_cells'), '.1f')} | {_pct(s.get('empty_pred'))} |"
+        )
+    return "\n".join(lines)
+
+
 def _timing_table(timing: Mapping[str, float]) -> str:
     stages = [s for s in STAGE_TITLES if s in timing]
     network = timing.get("priors", 0.0) + timing.get("network", 0.0)
@@ -113,6 +126,7 @@ def build_report(result: EvalResult, info: Mapping[str, Any]) -> dict[str, Any]:
             k: mean.get(k) for k in [*(f"add_s@{t:g}d" for t in THRESHOLDS), "re_median", "te_median", "failures", "n"]
         }
     summary["normals"] = dict(result.metrics["normals"]["all"])
+    summary["masks"] = dict(result.metrics["masks"]["all"])
     return {
         "info": dict(info),
         "summary": summary,
@@ -168,6 +182,10 @@ def write_report(
         _normals_table(result.metrics["normals"])
         if result.metrics["normals"]["all"].get("pixels")
         else "(no normals head in this variant)",
+        "",
+        "## Mask head (sigmoid > 0.5 against the GT mask on the output grid; RANSAC-PnP reads the predicted cells)",
+        "",
+        _masks_table(result.metrics["masks"]),
         "",
         "## Time per ROI (ms, median over batches)",
         "",
@@ -281,4 +299,8 @@ def evaluator_markdown(ev: PoseEvaluator) -> str:
             lines.append(
                 f"| {name} | {s['pixels']} | {_num(s['mean'])} | {_num(s['median'])} | {_num(s['pct_11_25'], '.1f')} | {_num(s['pct_22_5'], '.1f')} | {_num(s['pct_30'], '.1f')} |"
             )
+    masks = res["masks"]
+    if masks["all"]["rois"]:
+        named = {ev.object_names.get(o, str(o)): v for o, v in masks["objects"].items()}
+        lines += ["", "### Mask head", "", _masks_table({"objects": named, "all": masks["all"]})]
     return "\n".join(lines) + "\n"

@@ -23,6 +23,9 @@ __all__ = ["PoseEstimates", "PoseEvaluator", "PoseTargets"]
 # Columns of one accumulated pose row (stored flattened: a rank without data contributes an empty 1-D tensor under DDP).
 _COLS = ("obj_id", "success", "err", "re", "te", "diameter", "mssd", "mspd", "proj", "time_ms")
 _C = {name: i for i, name in enumerate(_COLS)}
+# Columns of one accumulated mask row (one ROI): cell counts of the thresholded prediction, the
+# ground truth, their intersection and their union.
+_MASK_COLS = ("obj_id", "pred", "gt", "intersection", "union")
 
 
 def _nanmean(values: Sequence[float]) -> float:
@@ -115,8 +118,9 @@ class PoseEvaluator(Metric):
     (mean, px) and its 5 px recall; BOP MSSD and MSPD average recalls (thresholds
     :data:`MSSD_THRESHOLDS` · diameter and :data:`MSPD_THRESHOLDS` · ``image_width``/640); the mean
     time. ``"mean"`` averages each figure over objects (counts are summed). Rates are fractions in
-    [0, 1]. :meth:`update_normals` adds normal-error pixels; :func:`pppkit.lit.report.evaluator_markdown`
-    formats the results as Markdown tables.
+    [0, 1]. :meth:`update_normals` adds normal-error pixels and :meth:`update_masks` the mask
+    head's cells (a classical solver reads its correspondences inside the predicted mask);
+    :func:`pppkit.lit.report.evaluator_markdown` formats the results as Markdown tables.
 
     States are lists reduced by concatenation, so under DDP every process's samples are gathered
     before :meth:`compute`; results do not depend on how the data was split into batches.
@@ -168,6 +172,7 @@ class PoseEvaluator(Metric):
         for method in self.methods:
             self.add_state(self._state(method), default=[], dist_reduce_fx="cat")
         self.add_state("normal_rows", default=[], dist_reduce_fx="cat")
+        self.add_state("mask_rows", default=[], dist_reduce_fx="cat")
 
     @staticmethod
     def _state(method: str) -> str:
@@ -251,6 +256,18 @@ class PoseEvaluator(Metric):
         self._update_count += 1
         self._computed = None
 
+    def update_masks(self, obj_id: Tensor, pred: Tensor, gt: Tensor) -> None:
+        """Add the mask head's result per ROI: pred/gt (B, 1, H, W) probabilities or {0, 1} (> 0.5 counts), obj_id (B,)."""
+        check_shape(pred, "pred", ("B", 1, "H", "W"))
+        check_shape(gt, "gt", (pred.shape[0], 1, *pred.shape[-2:]))
+        check_shape(obj_id, "obj_id", (pred.shape[0],))
+        p, g = (pred > 0.5).flatten(1), (gt.to(pred.device) > 0.5).flatten(1)
+        counts = [x.sum(1) for x in (p, g, p & g, p | g)]
+        rows = torch.stack([obj_id.to(p.device), *counts], 1).to(torch.float64)
+        self.mask_rows.append(rows.reshape(-1).to(self.dtype))
+        self._update_count += 1  # not torchmetrics' wrapped update either
+        self._computed = None
+
     def _rows(self, name: str, cols: int) -> Tensor:
         state = getattr(self, name)
         if isinstance(state, list):
@@ -284,7 +301,7 @@ class PoseEvaluator(Metric):
         return out
 
     def compute(self) -> dict[str, Any]:
-        """Return ``{"methods": {method: {"objects": {obj_id: figures}, "mean": figures}}, "normals": {...}}``."""
+        """Return ``{"methods": {method: {"objects": {obj_id: figures}, "mean": figures}}, "normals": {...}, "masks": {...}}``."""
         methods = {}
         for method in self.methods:
             rows = self._rows(self._state(method), len(_COLS))
@@ -302,13 +319,32 @@ class PoseEvaluator(Metric):
             "objects": {o: self._normal_summary(normal[normal[:, 0] == o, 1]) for o in n_ids},
             "all": self._normal_summary(normal[:, 1]),
         }
-        return {"methods": methods, "normals": normals}
+        mask = self._rows("mask_rows", len(_MASK_COLS))
+        m_ids = sorted({int(i) for i in mask[:, 0].tolist()})
+        masks = {
+            "objects": {o: self._mask_summary(mask[mask[:, 0] == o]) for o in m_ids},
+            "all": self._mask_summary(mask),
+        }
+        return {"methods": methods, "normals": normals, "masks": masks}
 
     @staticmethod
     def _normal_summary(angles: Tensor) -> dict[str, Any]:
         out: dict[str, Any] = {"pixels": int(angles.numel())}
         out.update({k: float(v) for k, v in summarise_angles(angles).items()})
         return out
+
+    @staticmethod
+    def _mask_summary(rows: Tensor) -> dict[str, Any]:
+        """ROIs; mean IoU (1 where both masks are empty); mean predicted and GT cells; share of empty predictions."""
+        pred, gt, inter, union = (rows[:, _MASK_COLS.index(c)] for c in ("pred", "gt", "intersection", "union"))
+        iou = torch.where(union > 0, inter / union.clamp_min(1.0), torch.ones_like(union))
+        return {
+            "rois": int(rows.shape[0]),
+            "iou": _mean(iou),
+            "pred_cells": _mean(pred),
+            "gt_cells": _mean(gt),
+            "empty_pred": _mean((pred == 0).to(torch.float64)),
+        }
 
     def to_json(self) -> dict[str, Any]:
         """:meth:`compute` with object names as keys (``obj_id`` inside) and NaN as ``None`` (JSON-safe)."""
@@ -321,14 +357,15 @@ class PoseEvaluator(Metric):
             return value
 
         res = self.compute()
-        out: dict[str, Any] = {"methods": {}, "normals": {}}
+        out: dict[str, Any] = {"methods": {}}
         for method, r in res["methods"].items():
             objects = {self._object_name(o): {"obj_id": o, **clean(v)} for o, v in r["objects"].items()}
             out["methods"][method] = {"objects": objects, "mean": clean(r["mean"])}
-        out["normals"] = {
-            "objects": {self._object_name(o): {"obj_id": o, **clean(v)} for o, v in res["normals"]["objects"].items()},
-            "all": clean(res["normals"]["all"]),
-        }
+        for part in ("normals", "masks"):
+            out[part] = {
+                "objects": {self._object_name(o): {"obj_id": o, **clean(v)} for o, v in res[part]["objects"].items()},
+                "all": clean(res[part]["all"]),
+            }
         out["settings"] = {
             "thresholds": list(self.thresholds),
             "image_width": self.image_width,

@@ -24,6 +24,8 @@ FIGURES: dict[str, tuple[str, str]] = {
     "normals/mean": ("normals", "mean"),
     "normals/median": ("normals", "median"),
     "normals/pct_11_25": ("normals", "pct_11_25"),
+    "mask/iou": ("masks", "iou"),
+    "mask/empty_pred": ("masks", "empty_pred"),
 }
 
 #: What the spread over seeds is.

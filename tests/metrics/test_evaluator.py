@@ -285,3 +285,29 @@ def test_structured_update_equals_the_positional_form():
     assert evaluator_markdown(structured) == evaluator_markdown(positional)
     with pytest.raises(TypeError, match="time_ms belongs to the estimates"):
         structured.update("patch", est, batch, time_ms=d["time_ms"])
+
+
+@pytest.mark.filterwarnings("ignore:The ``compute`` method")
+def test_mask_figures_hand_computed():
+    """Per ROI IoU (1 for two empty masks), mean predicted / GT cells and the share of empty predictions."""
+    gt = torch.zeros(3, 1, 2, 2)
+    gt[0, 0, 0] = 1.0  # 2 cells
+    gt[1, 0, :, 0] = 1.0  # 2 cells
+    pred = torch.zeros(3, 1, 2, 2)
+    pred[0, 0, 0, 0], pred[0, 0, 1, 1] = 0.9, 0.7  # 1 of 2 right, 1 wrong: IoU 1/3
+    pred[1] = 0.4  # nothing above 0.5: IoU 0
+    # ROI 2: both empty: IoU 1
+    ev = PoseEvaluator(methods=("patch",), object_names={1: "cup", 4: "fork"})
+    ev.update_masks(torch.tensor([1, 4, 4]), pred, gt)
+    res = ev.compute()["masks"]
+    cup, fork, every = res["objects"][1], res["objects"][4], res["all"]
+    assert (cup["rois"], cup["pred_cells"], cup["gt_cells"], cup["empty_pred"]) == (1, 2.0, 2.0, 0.0)
+    assert cup["iou"] == pytest.approx(1 / 3)
+    assert (fork["rois"], fork["iou"], fork["pred_cells"], fork["empty_pred"]) == (2, 0.5, 0.0, 1.0)
+    assert every["iou"] == pytest.approx((1 / 3 + 0 + 1) / 3) and every["empty_pred"] == pytest.approx(2 / 3)
+    assert ev.to_json()["masks"]["objects"]["fork"]["obj_id"] == 4
+    assert "### Mask head" in evaluator_markdown(ev) and "| fork | 2 | 50.0 |" in evaluator_markdown(ev)
+    with pytest.raises(ValueError, match="gt"):
+        ev.update_masks(torch.tensor([1, 4, 4]), pred, gt[:, :, :1])
+    ev.reset()
+    assert ev.compute()["masks"]["all"]["rois"] == 0
