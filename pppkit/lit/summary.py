@@ -17,7 +17,7 @@ def _headline(outcome: EvalOutcome) -> list[str]:
     n = report["info"].get("num_rois")
     lines = [f"  {report['info'].get('split', 'test')} split, {n} ROIs: mean ADD(-S)@0.1d"]
     for method, figures in report["summary"].items():
-        if method == "normals":
+        if method in ("normals", "masks"):  # not solvers
             continue
         value = figures.get("add_s@0.1d")
         shown = "n/a" if value is None else f"{100.0 * value:.1f} %"
@@ -31,7 +31,7 @@ def eval_summary(outcome: EvalOutcome) -> str:
 
     Example:
         >>> from types import SimpleNamespace
-        >>> report = {"info": {"split": "test", "num_rois": 40}, "summary": {"patch": {"add_s@0.1d": 0.925}, "ransac": {"add_s@0.1d": None}, "normals": {}}}
+        >>> report = {"info": {"split": "test", "num_rois": 40}, "summary": {"patch": {"add_s@0.1d": 0.925}, "ransac": {"add_s@0.1d": None}, "normals": {}, "masks": {}}}
         >>> print(eval_summary(SimpleNamespace(report=report, files={"report_md": "eval/report.md"})))
         pppkit-eval done
           test split, 40 ROIs: mean ADD(-S)@0.1d
