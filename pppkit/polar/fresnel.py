@@ -12,6 +12,8 @@ the root of a quadratic in ``sin²θ``. Both are written in cancellation-free fo
 
 from __future__ import annotations
 
+import numbers
+
 import torch
 from torch import Tensor
 
@@ -138,9 +140,9 @@ def dolp_transmitted(zenith: Tensor, eta: float | Tensor, interfaces: int = 2) -
 
 
 def _check_interfaces(interfaces: int) -> int:
-    if isinstance(interfaces, bool) or not isinstance(interfaces, int) or interfaces < 1:
+    if isinstance(interfaces, bool) or not isinstance(interfaces, numbers.Integral) or interfaces < 1:
         raise ValueError(f"interfaces must be an int >= 1, got {interfaces!r}")
-    return interfaces
+    return int(interfaces)
 
 
 def dolp_diffuse_max(eta: float | Tensor) -> float | Tensor:
