@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -78,30 +78,36 @@ def _errors_table(metrics: Mapping[str, Any], methods: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
-def _normals_table(normals: Mapping[str, Any]) -> str:
-    lines = [
-        "| object | pixels | mean (°) | median (°) | < 11.25° (%) | < 22.5° (%) | < 30° (%) |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-    ]
-    for name, s in [*normals["objects"].items(), ("**all**", normals["all"])]:
-        lines.append(
-            f"| {name} | {s.get('pixels', 0)} | {_num(s.get('mean'))} | {_num(s.get('median'))} | "
-            f"{_num(s.get('pct_11_25'), '.1f')} | {_num(s.get('pct_22_5'), '.1f')} | {_num(s.get('pct_30'), '.1f')} |"
-        )
+def _per_object_table(
+    part: Mapping[str, Any], columns: list[str], cells: Callable[[Mapping[str, Any]], list[str]]
+) -> str:
+    """A Markdown table with one row per object of ``part`` (``{"objects": ..., "all": ...}``) and a last ``all`` row."""
+    lines = ["| object | " + " | ".join(columns) + " |", "|---|" + "---:|" * len(columns)]
+    for name, s in [*part["objects"].items(), ("**all**", part["all"])]:
+        lines.append(f"| {name} | " + " | ".join(cells(s)) + " |")
     return "\n".join(lines)
+
+
+def _normals_table(normals: Mapping[str, Any]) -> str:
+    return _per_object_table(
+        normals,
+        ["pixels", "mean (°)", "median (°)", "< 11.25° (%)", "< 22.5° (%)", "< 30° (%)"],
+        lambda s: (
+            [str(s.get("pixels", 0)), _num(s.get("mean")), _num(s.get("median"))]
+            + [_num(s.get(k), ".1f") for k in ("pct_11_25", "pct_22_5", "pct_30")]
+        ),
+    )
 
 
 def _masks_table(masks: Mapping[str, Any]) -> str:
-    lines = [
-        "| object | ROIs | IoU (%) | predicted cells | GT cells | empty predictions (%) |",
-        "|---|---:|---:|---:|---:|---:|",
-    ]
-    for name, s in [*masks["objects"].items(), ("**all**", masks["all"])]:
-        lines.append(
-            f"| {name} | {s.get('rois', 0)} | {_pct(s.get('iou'))} | {_num(s.get('pred_cells'), '.1f')} | "
-            f"{_num(s.get('gt_cells'), '.1f')} | {_pct(s.get('empty_pred'))} |"
-        )
-    return "\n".join(lines)
+    return _per_object_table(
+        masks,
+        ["ROIs", "IoU (%)", "predicted cells", "GT cells", "empty predictions (%)"],
+        lambda s: (
+            [str(s.get("rois", 0)), _pct(s.get("iou")), _num(s.get("pred_cells"), ".1f")]
+            + [_num(s.get("gt_cells"), ".1f"), _pct(s.get("empty_pred"))]
+        ),
+    )
 
 
 def _timing_table(timing: Mapping[str, float]) -> str:
@@ -284,23 +290,11 @@ def evaluator_markdown(ev: PoseEvaluator) -> str:
                 cells += [_pct(s["ar_mssd"]), _pct(s["ar_mspd"])]
             cells.append(_num(s["time_ms"], ".1f"))
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    normals = res["normals"]
-    if normals["all"]["pixels"]:
-        lines += [
-            "",
-            "### Normals",
-            "",
-            "| object | pixels | mean (°) | median (°) | <11.25° (%) | <22.5° (%) | <30° (%) |",
-            "|---|---:|---:|---:|---:|---:|---:|",
-        ]
-        for name, s in [(ev.object_names.get(o, str(o)), v) for o, v in normals["objects"].items()] + [
-            ("**all**", normals["all"])
-        ]:
-            lines.append(
-                f"| {name} | {s['pixels']} | {_num(s['mean'])} | {_num(s['median'])} | {_num(s['pct_11_25'], '.1f')} | {_num(s['pct_22_5'], '.1f')} | {_num(s['pct_30'], '.1f')} |"
-            )
-    masks = res["masks"]
-    if masks["all"]["rois"]:
-        named = {ev.object_names.get(o, str(o)): v for o, v in masks["objects"].items()}
-        lines += ["", "### Mask head", "", _masks_table({"objects": named, "all": masks["all"]})]
+    for part, title, table, count in (
+        ("normals", "Normals", _normals_table, "pixels"),
+        ("masks", "Mask head", _masks_table, "rois"),
+    ):
+        if res[part]["all"][count]:
+            named = {ev.object_names.get(o, str(o)): v for o, v in res[part]["objects"].items()}
+            lines += ["", f"### {title}", "", table({"objects": named, "all": res[part]["all"]})]
     return "\n".join(lines) + "\n"
