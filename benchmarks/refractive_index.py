@@ -41,6 +41,11 @@ KIND = {"diffuse": "mixed", "transparent": "transmitted", "metal": "specular"}
 INTERFACES = 4  # the zoo's transparent object is a thin-walled hollow bottle: two walls, four surfaces
 
 
+def _model_options(kind: str) -> dict[str, int]:
+    """The keyword arguments of estimate_refractive_index that a model kind needs beyond the data."""
+    return {"interfaces": INTERFACES} if kind == "transmitted" else {}
+
+
 def _fit_frames(frames, kind: str, with_albedo: bool = False) -> dict[str, float | int | bool | None]:
     """Pooled and per-frame fits from GT normals (saturated pixels out; the mixed model with the
     rendered albedo map when ``with_albedo``; the transmitted one with INTERFACES); ms per frame
@@ -65,7 +70,7 @@ def _fit_frames(frames, kind: str, with_albedo: bool = False) -> dict[str, float
     args = (cat(dolps), cat(normals), cat(rays), cat(masks), kind)
     measured = {"aolp": cat(aolps)} | ({"intensity": cat(lums)} if kind == "mixed" else {})
     measured |= {"albedo": cat(albedos)} if with_albedo else {}
-    model = {"interfaces": INTERFACES} if kind == "transmitted" else {}
+    model = _model_options(kind)
     one_group = torch.zeros(len(frames), dtype=torch.long)
     t0 = time.perf_counter()
     per = estimate_refractive_index(*args, **measured, **model)
@@ -130,7 +135,7 @@ def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str)
         fit = estimate_refractive_index(
             **{k: torch.cat([x[k] for x in inputs]) for k in names},
             kind=kind,
-            **({"interfaces": INTERFACES} if kind == "transmitted" else {}),
+            **_model_options(kind),
             groups=torch.zeros(len(rendered), dtype=torch.long),
         )
         entry = {

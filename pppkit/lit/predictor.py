@@ -265,9 +265,8 @@ class Predictor:
         are linear), and the viewing rays of the output grid. Fit with
         ``estimate_refractive_index(**inputs, kind="mixed")`` (dielectrics, textured ones with
         ``albedo=``; the single-path kinds, diffuse, specular and transmitted, take every input but
-        ``intensity`` and ``albedo``),
-        optionally pooled over frames with ``groups``; set ``predictor.objects[obj_id]["eta"]`` to
-        a determined fit and predict again.
+        ``intensity`` and ``albedo``), optionally pooled over frames with ``groups``; set
+        ``predictor.objects[obj_id]["eta"]`` to a determined fit and predict again.
 
         Args:
             image, K, boxes, obj_ids, image_options: as :meth:`__call__`.

@@ -249,6 +249,7 @@ def estimate_refractive_index(
     ):
         if kind != owner and given is not None:
             raise ValueError(f"{name} is used by kind={owner!r} only, got it with kind={kind!r}")
+    num_interfaces = _check_interfaces(2 if interfaces is None else interfaces)
     check_floating(check_shape(normals, "normals", ("B", 3, "H", "W")), "normals")
     b, _, h, w = normals.shape
     lo, hi = (float(e) for e in eta_range)
@@ -267,7 +268,7 @@ def estimate_refractive_index(
     image = keep.nonzero()[:, 0]
     gid = gids.to(keep.device)[image]
     count = torch.bincount(gid, minlength=num_groups)
-    model = _PixelModel(kind, image, b, _check_interfaces(2 if interfaces is None else interfaces))
+    model = _PixelModel(kind, image, b, num_interfaces)
 
     def loss(eta: Tensor, data: tuple[Tensor, ...]) -> Tensor:  # (G,) -> (G,)
         return _group_sum(_huber(data[0] - model.predict(eta[gid], data), delta), gid, num_groups)
