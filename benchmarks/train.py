@@ -260,7 +260,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as root:
         t0 = time.perf_counter()
         write_dataset(
-            root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), split=0.5, seed=0, progress=False
+            root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), train_fraction=0.5, seed=0, progress=False
         )
         result["render_s"] = round(time.perf_counter() - t0, 1)
         for name in args.sizes:

@@ -122,7 +122,7 @@ def write_bop_dataset(
         >>> from pppkit.data import write_dataset
         >>> from pppkit.sim import DEFAULT_CAMERA
         >>> src = tempfile.mkdtemp()
-        >>> _ = write_dataset(src, ["can"], num_frames=2, split=0.5, camera=DEFAULT_CAMERA.scaled(0.1), progress=False)
+        >>> _ = write_dataset(src, ["can"], num_frames=2, train_fraction=0.5, camera=DEFAULT_CAMERA.scaled(0.1), progress=False)
         >>> summary = write_bop_dataset(src, tempfile.mkdtemp(), splits=("train", "test"))
         >>> summary["scenes"], summary["images"]
         ({'train': {'can': 3}, 'test': {'can': 3}}, 2)

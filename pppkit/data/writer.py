@@ -283,7 +283,7 @@ def write_dataset(
     num_frames: int = 100,
     seed: int = 0,
     workers: int = 0,
-    split: float = 0.1,
+    train_fraction: float = 0.1,
     *,
     val_fraction: float = 0.1,
     camera: Camera | Mapping[str, Any] | None = None,
@@ -297,7 +297,7 @@ def write_dataset(
     Frame ``im_id`` of object ``obj`` uses the seed ``(seed, obj.obj_id, im_id)``, so the content
     does not depend on ``workers`` nor on interruptions: a re-run skips completed frames and
     re-renders incomplete ones identically. The split file (:func:`make_split`) holds about
-    ``split`` of each object's frames for training (paper: 10 %), ``val_fraction`` of those
+    ``train_fraction`` of each object's frames for training (paper: 10 %), ``val_fraction`` of those
     moved to ``"val"`` for model selection, and the rest for testing; a frame's split depends only
     on ``(seed, object name, im_id)``, so rendering more frames later only adds frames. Objects
     rendered into ``root`` by earlier calls keep their splits.
@@ -315,7 +315,7 @@ def write_dataset(
         num_frames: frames per object.
         seed: global seed.
         workers: worker processes (0 = in this process).
-        split: training fraction per object (validation frames included).
+        train_fraction: training fraction per object (validation frames included; paper: 0.1).
         val_fraction: fraction of the training frames held out for validation, in ``[0, 1)``.
         camera: :class:`Camera` or a mapping of its fields (default: the paper's camera).
         config: :class:`SceneConfig` or a mapping of its fields (bits, noise, clutter, ...).
@@ -342,11 +342,11 @@ def write_dataset(
         raise ValueError(f"num_frames must be >= 0, got {num_frames}")
     if workers < 0:
         raise ValueError(f"workers must be >= 0, got {workers}")
-    make_split(0, split, seed, "", val_fraction)  # check the fractions before rendering
+    make_split(0, train_fraction, seed, "", val_fraction)  # check the fractions before rendering
     camera = Camera.from_any(camera)
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
-    _claim_root(root, render_fingerprint(objs, camera, config, seed, split, val_fraction, write_depth), overwrite)
+    _claim_root(root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite)
     _write_models(root, objs)
     todo, skipped = [], 0
     for k, obj in enumerate(objs):
@@ -374,10 +374,10 @@ def write_dataset(
     split_data: dict[str, Any] = {"train": {}, "val": {}, "test": {}}
     if (root / "split.json").is_file():  # keep the splits of objects rendered by earlier calls
         split_data = {"val": {}, **load_split(root)}
-    split_data.update(train_fraction=split, val_fraction=val_fraction, seed=seed)
+    split_data.update(train_fraction=train_fraction, val_fraction=val_fraction, seed=seed)
     for obj in objs:
         _finalise_folder(root / obj.name, num_frames)
-        for key, ids in make_split(num_frames, split, seed, obj.name, val_fraction).items():
+        for key, ids in make_split(num_frames, train_fraction, seed, obj.name, val_fraction).items():
             split_data[key][obj.name] = ids
     write_json_atomic(root / "split.json", split_data)
     return {

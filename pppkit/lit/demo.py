@@ -89,7 +89,7 @@ def _demo_markdown(cfg: Any, before: Any, trained: Any, timings: dict[str, float
             "# pppkit demo: PPP-Net trained on the CPU",
             "",
             f"- objects: {list(cfg.data.objects)}, {cfg.data.render.num_frames} rendered frames "
-            f"({cfg.data.render.split:.0%} for training, {cfg.data.val_fraction:.0%} of those for validation), "
+            f"({cfg.data.render.train_fraction:.0%} for training, {cfg.data.val_fraction:.0%} of those for validation), "
             f"poses: {scene.get('rotation', 'uniform')}, {len(before.result.poses[primary]['obj_id'])} test ROIs",
             f"- training: {trained.global_step} steps (batch {cfg.data.batch_size}), {cfg.optim._target_.rsplit('.', 1)[-1]} "
             f"lr {cfg.optim.lr}, schedule {cfg.scheduler._target_.rsplit('.', 1)[-1]}, precision {cfg.trainer.precision}, "

@@ -21,7 +21,7 @@ def small_dataset(tmp_path_factory):
         num_frames=5,
         seed=3,
         camera=DEFAULT_CAMERA.scaled(0.3),
-        split=0.4,
+        train_fraction=0.4,
         progress=False,
     )
     return root

@@ -43,9 +43,9 @@ def test_growing_keeps_every_frame_in_its_split():
 
 def test_growing_a_rendered_dataset_from_20_to_30_frames_only_adds(tmp_path):
     """Issue 12, point 2: rendering 10 more frames moved frames 0 and 10 from train to test."""
-    write_dataset(tmp_path, ["cup"], num_frames=20, split=0.3, val_fraction=0.2, camera=CAM, progress=False)
+    write_dataset(tmp_path, ["cup"], num_frames=20, train_fraction=0.3, val_fraction=0.2, camera=CAM, progress=False)
     before = load_split(tmp_path)
-    write_dataset(tmp_path, ["cup"], num_frames=30, split=0.3, val_fraction=0.2, camera=CAM, progress=False)
+    write_dataset(tmp_path, ["cup"], num_frames=30, train_fraction=0.3, val_fraction=0.2, camera=CAM, progress=False)
     after = load_split(tmp_path)
     for key in ("train", "val", "test"):
         assert set(before[key]["cup"]) <= set(after[key]["cup"]), key

@@ -139,7 +139,7 @@ DISK = {
 
 
 def disk_digests(tmp_path) -> dict:
-    write_dataset(tmp_path, ["cup", "bottle"], num_frames=3, seed=5, camera=CAMERA, split=0.4, progress=False)
+    write_dataset(tmp_path, ["cup", "bottle"], num_frames=3, seed=5, camera=CAMERA, train_fraction=0.4, progress=False)
     files = sorted(p for p in tmp_path.rglob("*") if p.is_file())
     h = hashlib.sha256()
     for p in files:

@@ -17,7 +17,7 @@ def dataset(tmp_path_factory):
         ["can", "fork"],
         num_frames=6,
         camera=DEFAULT_CAMERA.scaled(0.2),
-        split=0.5,
+        train_fraction=0.5,
         val_fraction=0.5,
         write_depth=False,
         progress=False,

@@ -122,7 +122,7 @@ def test_cpu_and_paper_recipes_compose_what_they_say():
         32,
     )
     assert (cpu.trainer.max_steps, cpu.data.batch_size, cpu.seed, list(cpu.data.objects)) == (1500, 16, 1, ["fork"])
-    assert (cpu.data.render.split, cpu.data.name, cpu.optim._target_, cpu.teacher.steps) == (
+    assert (cpu.data.render.train_fraction, cpu.data.name, cpu.optim._target_, cpu.teacher.steps) == (
         0.1,
         "study_cpu",
         "torch.optim.AdamW",
@@ -135,7 +135,7 @@ def test_cpu_and_paper_recipes_compose_what_they_say():
         34,
         "gpu",
     )
-    assert (paper.trainer.max_epochs, paper.optim._target_, paper.data.name, paper.data.render.split) == (
+    assert (paper.trainer.max_epochs, paper.optim._target_, paper.data.name, paper.data.render.train_fraction) == (
         200,
         "torch.optim.Adam",
         "study_paper",

@@ -9,7 +9,7 @@ render:                        # pppkit.data.write_dataset arguments
   num_frames: 1000             # frames per object
   seed: 0
   workers: 2
-  split: 0.1                   # training fraction (paper: ~10 % train, 90 % test)
+  train_fraction: 0.1          # training fraction (paper: ~10 % train, 90 % test)
   val_fraction: ${data.val_fraction}  # of the training frames, written to split.json as "val"
   config: null                 # SceneConfig fields (distance, num_clutter, bits, noise, mosaic, ...)
   write_depth: true

@@ -33,7 +33,7 @@ data:
   camera: {scale: 0.5}
   render:
     num_frames: 1500
-    split: 0.9
+    train_fraction: 0.9
     workers: 2
     write_depth: false
     config: {rotation: upright}

@@ -12,7 +12,7 @@ recipes:
     - model/size=small
     - data.name=study_cpu
     - data.render.num_frames=1500      # per object: ~150 train (30 of them validation), ~1350 test
-    - data.render.split=0.1
+    - data.render.train_fraction=0.1
     - data.val_fraction=0.2
     - data.batch_size=16
     - trainer.max_steps=1500           # the CPU budget: equal for every run
@@ -20,6 +20,6 @@ recipes:
   paper:               # GPU: experiment=paper (ResNet-34, ROI 256 -> 64, Adam 1e-4, 200 epochs) on the full camera
     - data.name=study_paper
     - data.render.num_frames=1500
-    - data.render.split=0.1
+    - data.render.train_fraction=0.1
     - data.val_fraction=0.2
     - data.batch_size=16

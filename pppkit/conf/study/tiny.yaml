@@ -14,7 +14,7 @@ recipes:
     - data.name=study_tiny
     - data.camera={scale:0.2}
     - data.render.num_frames=8
-    - data.render.split=0.5
+    - data.render.train_fraction=0.5
     - data.render.workers=0
     - data.val_fraction=0.5
     - data.batch_size=2
