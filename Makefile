@@ -21,7 +21,7 @@ $(STAMP): $(CORE) pyproject.toml
 setup: $(STAMP)
 
 demo: $(CORE)
-	$(PY) -m pppkit.lit.demo
+	$(PY) -m pppkit.apps.demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

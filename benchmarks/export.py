@@ -26,7 +26,7 @@ from pathlib import Path
 
 import torch
 
-from pppkit.lit.module import plain
+from pppkit.config import plain
 from pppkit.models import INPUT_NAMES, PoseGraph, PPPNet, example_inputs, export_onnx, max_abs_differences, onnx_session
 
 

@@ -29,10 +29,10 @@ from omegaconf import OmegaConf
 
 import pppkit
 from pppkit.data import PolarDataModule
-from pppkit.lit.schedules import warmup_cosine
 from pppkit.losses import PoseLoss
 from pppkit.metrics import rotation_error
 from pppkit.pnp import PatchPnP
+from pppkit.training.schedules import warmup_cosine
 
 SMALL = OmegaConf.to_container(OmegaConf.load(Path(pppkit.__file__).parent / "conf/model/size/small.yaml"))
 KEYS = ("mask", "nocs", "normals", "coords2d", "extents", "R_allo", "site", "points", "sym_R")

@@ -107,8 +107,8 @@ def _delta(fit: dict, eta: float) -> float | None:
 def _checkpoint_part(path: str, frames: int, camera_scale: float, rotation: str) -> dict:
     """η from the network's normals (Predictor.refractive_index_inputs) and the pose accuracy with
     estimated vs true η, per checkpoint object."""
-    from pppkit.lit.checkpoint import load_checkpoint
-    from pppkit.lit.predictor import Predictor
+    from pppkit.inference.checkpoint import load_checkpoint
+    from pppkit.inference.predictor import Predictor
 
     ckpt = load_checkpoint(path)
     camera = DEFAULT_CAMERA.scaled(camera_scale)

@@ -48,9 +48,9 @@ from omegaconf import OmegaConf
 
 import pppkit
 from pppkit.data import DEFAULT_CAMERA, PolarDataModule, write_dataset
-from pppkit.lit.module import PPPLitModule
 from pppkit.metrics import rotation_error
 from pppkit.models import cpu_has_native_bf16
+from pppkit.training.module import PPPLitModule
 
 CONF = Path(pppkit.__file__).parent / "conf"
 
@@ -260,7 +260,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as root:
         t0 = time.perf_counter()
         write_dataset(
-            root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), train_fraction=0.5, seed=0, progress=False
+            root,
+            ["can"],
+            num_frames=args.frames,
+            camera=DEFAULT_CAMERA.scaled(0.5),
+            train_fraction=0.5,
+            seed=0,
+            progress=False,
         )
         result["render_s"] = round(time.perf_counter() - t0, 1)
         for name in args.sizes:

@@ -53,7 +53,7 @@ from .fingerprint import (
     select_objects,
 )
 from .layout import decode_nocs, decode_normals, encode_nocs, encode_normals, read_image
-from .samples import SAMPLE_KEYS, ObjectMeta, RoiConfig, clip_window, make_sample, roi_window
+from .samples import SAMPLE_KEYS, ObjectMeta, make_sample
 from .sampling import EpochSampler, seed_from
 from .splits import load_split, make_split, with_validation
 from .writer import write_dataset, write_frame
@@ -79,14 +79,12 @@ __all__ = [
     "PolarDataModule",
     "PolarPoseDataset",
     "ProceduralTexture",
-    "RoiConfig",
     "RayHits",
     "Scene",
     "SceneConfig",
     "SimulatedPolarDataset",
     "add_sensor_noise",
     "cast_rays",
-    "clip_window",
     "corner_normals",
     "decode_nocs",
     "decode_normals",
@@ -108,7 +106,6 @@ __all__ = [
     "render_frame",
     "render_scene",
     "resolve_objects",
-    "roi_window",
     "sample_environment",
     "sample_scene",
     "sample_texture",

@@ -11,12 +11,12 @@ import torch
 from lightning.pytorch import LightningDataModule
 from torch.utils.data import DataLoader
 
+from pppkit.geometry import RoiConfig
 from pppkit.sim import Camera
 
 from .augment import PhotometricAugment
 from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
-from .samples import RoiConfig
 from .sampling import EpochSampler
 from .splits import load_split, with_validation
 

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 from torch.utils.data import Dataset, get_worker_info
 
+from pppkit.geometry import RoiConfig, clip_window
 from pppkit.io import (
     best_detection,
     load_bop_detections,
@@ -33,7 +34,7 @@ from pppkit.sim import Camera, ObjectModel, SceneConfig, render_frame, resolve_o
 from .augment import PhotometricAugment
 from .cache import FrameCache
 from .reader import decode_frame, load_object_meta, load_pred_boxes, read_frame
-from .samples import ObjectMeta, RoiConfig, clip_window, make_sample, pad_object_metas
+from .samples import ObjectMeta, make_sample, pad_object_metas
 from .sampling import seed_from
 from .splits import load_split
 

@@ -346,7 +346,9 @@ def write_dataset(
     camera = Camera.from_any(camera)
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
-    _claim_root(root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite)
+    _claim_root(
+        root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite
+    )
     _write_models(root, objs)
     todo, skipped = [], 0
     for k, obj in enumerate(objs):

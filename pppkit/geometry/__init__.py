@@ -1,4 +1,4 @@
-"""pppkit.geometry: pose parameterisations (6D rotation, allocentric, SITE) and ROI geometry.
+"""pppkit.geometry: pose parameterisations (6D rotation, allocentric, SITE) ROI geometry and object symmetries.
 
 Conventions: OpenCV camera (x right, y down, z forward), pixel centres at integer coordinates,
 metres, radians. Quaternion / axis-angle conversions, projection and point transforms come from
@@ -24,13 +24,17 @@ from pppkit.geometry.rotation import (
     matrix_to_rot6d,
     rot6d_to_matrix,
 )
+from pppkit.geometry.symmetry import pad_symmetries, symmetry_transforms
 from pppkit.geometry.translation import site_decode, site_encode
+from pppkit.geometry.window import RoiConfig, clip_window, roi_window
 
 __all__ = [
     "BoxViews",
+    "RoiConfig",
     "allocentric_correction",
     "allocentric_to_egocentric",
     "bbox_to_roi",
+    "clip_window",
     "coordinate_map",
     "crop_roi",
     "crop_roi_masked",
@@ -38,11 +42,14 @@ __all__ = [
     "egocentric_to_allocentric",
     "inverse_3x3",
     "matrix_to_rot6d",
+    "pad_symmetries",
     "render_box_nocs",
     "roi_intrinsics",
     "roi_pixel_grid",
+    "roi_window",
     "rot6d_to_matrix",
     "sample_box_views",
     "site_decode",
     "site_encode",
+    "symmetry_transforms",
 ]

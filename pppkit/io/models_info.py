@@ -43,7 +43,7 @@ def load_models_info(path: PathLike) -> dict[int, dict[str, Any]]:
     Every entry keeps the BOP keys (``diameter``, ``min_x/y/z``, ``size_x/y/z`` in metres,
     ``symmetries_discrete`` with the 4x4 translation entries in metres, ``symmetries_continuous``
     with ``offset`` in metres) and gains ``extents`` (3,) ``= (size_x, size_y, size_z)`` and
-    ``unit = "m"`` (read by :func:`pppkit.losses.symmetry_transforms`). Unknown keys are kept.
+    ``unit = "m"`` (read by :func:`pppkit.geometry.symmetry_transforms`). Unknown keys are kept.
 
     Args:
         path: the JSON file.

@@ -2,7 +2,6 @@
 
 from .geometry import GeometryLoss, mask_loss, nocs_loss, normals_loss
 from .pose import PoseLoss, center_depth_loss, point_matching_loss
-from .symmetry import pad_symmetries, symmetry_transforms
 
 __all__ = [
     "GeometryLoss",
@@ -11,7 +10,5 @@ __all__ = [
     "mask_loss",
     "nocs_loss",
     "normals_loss",
-    "pad_symmetries",
     "point_matching_loss",
-    "symmetry_transforms",
 ]

@@ -120,7 +120,7 @@ class PoseEvaluator(Metric):
     time. ``"mean"`` averages each figure over objects (counts are summed). Rates are fractions in
     [0, 1]. :meth:`update_normals` adds normal-error pixels and :meth:`update_masks` the mask
     head's cells (a classical solver reads its correspondences inside the predicted mask);
-    :func:`pppkit.lit.report.evaluator_markdown` formats the results as Markdown tables.
+    :func:`pppkit.reporting.report.evaluator_markdown` formats the results as Markdown tables.
 
     States are lists reduced by concatenation, so under DDP every process's samples are gathered
     before :meth:`compute`; results do not depend on how the data was split into batches.

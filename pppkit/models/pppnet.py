@@ -346,7 +346,7 @@ class PPPNet(nn.Module):
             K_roi: :math:`(B, 3, 3)` intrinsics of the ROI for perspective priors, or None.
             pnp_maps: a function of the predicted maps whose result Patch-PnP sees instead of
                 them (training curricula that mix in ground truth, see
-                :func:`pppkit.lit.teacher_maps`); the returned dense maps stay the predicted ones.
+                :func:`pppkit.training.teacher_maps`); the returned dense maps stay the predicted ones.
 
         Returns:
             :class:`PPPNetOutput`.

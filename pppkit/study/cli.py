@@ -16,7 +16,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from pppkit.lit.cli import CONFIG_PATH
+from pppkit.apps.cli import CONFIG_PATH
 from pppkit.study.resolvers import register_resolvers
 
 __all__ = ["main"]

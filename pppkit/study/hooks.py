@@ -41,7 +41,7 @@ class StudyCallback(Callback):
     (:func:`~pppkit.study.outputs.write_study`)."""
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        from pppkit.lit.data import ensure_dataset
+        from pppkit.apps.data import ensure_dataset
         from pppkit.study.job import run_train_config
 
         experiment = config.hydra.runtime.choices.get("experiment")

@@ -94,15 +94,15 @@ def run_study_job(cfg: DictConfig) -> float | None:
 
     A finished run (``run.json``) is skipped; an interrupted one (``checkpoints/last.ckpt``, no
     ``run.json``) resumes exactly from its last checkpoint; a new one trains. Training is
-    :func:`pppkit.lit.run.run_train` on the composed train config, the test split evaluated once
+    :func:`pppkit.apps.train.run_train` on the composed train config, the test split evaluated once
     on the validation-chosen checkpoint; ``timing.json`` gets the training time and
     ``run.json`` (written last) the run's facts.
     """
     from hydra.core.hydra_config import HydraConfig
     from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
-    from pppkit.lit.run import run_train
-    from pppkit.lit.summary import route_lightning_logs_to_root, train_summary
+    from pppkit.apps.summary import route_lightning_logs_to_root, train_summary
+    from pppkit.apps.train import run_train
 
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)

@@ -7,8 +7,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pppkit.lit.curves import _smooth, read_metric_series
-from pppkit.lit.pictures import save_figure
+from pppkit.reporting.curves import _smooth, read_metric_series
+from pppkit.reporting.pictures import save_figure
 from pppkit.study.matrix import StudyRun
 
 __all__ = ["plot_study_bars", "plot_study_curves"]

@@ -70,7 +70,7 @@ def test_same_settings_only_add_frames(tmp_path):
         ({"config": {"bits": 16}}, {"scene.bits"}),
         ({"config": {"noise": False, "num_clutter": [1, 1]}}, {"scene.noise", "scene.num_clutter"}),
         ({"seed": 5}, {"seed"}),
-        ({"split": 0.5}, {"split.train_fraction"}),
+        ({"train_fraction": 0.5}, {"split.train_fraction"}),
         ({"write_depth": False}, {"write_depth"}),
     ],
 )

@@ -11,9 +11,10 @@ import torch
 import yaml
 
 import pppkit
-from pppkit.data import PolarPoseDataset, RoiConfig, SimulatedPolarDataset, make_sample, roi_window
+from pppkit.data import PolarPoseDataset, SimulatedPolarDataset, make_sample
 from pppkit.data.datamodule import PolarDataModule
-from pppkit.lit.predictor import Predictor
+from pppkit.geometry import RoiConfig, roi_window
+from pppkit.inference.predictor import Predictor
 
 CONF = Path(pppkit.__file__).parent / "conf" / "data"
 

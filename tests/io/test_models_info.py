@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from pppkit.geometry import symmetry_transforms
 from pppkit.io import load_models_info, save_models_info
-from pppkit.losses import symmetry_transforms
 
 ENTRY_MM = {
     "diameter": 120.5,

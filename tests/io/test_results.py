@@ -10,8 +10,8 @@ from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
 import pppkit.conf
+from pppkit.inference.rois import METHODS
 from pppkit.io import bop_dataset_name, bop_results_filename, bop_rows, read_bop_results, write_bop_results
-from pppkit.lit.inference import METHODS
 
 CONF = Path(pppkit.conf.__file__).parent
 

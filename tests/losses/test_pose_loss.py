@@ -6,7 +6,8 @@ import pytest
 import torch
 
 import pppkit.losses.pose as pose_mod
-from pppkit.losses import PoseLoss, center_depth_loss, pad_symmetries, point_matching_loss, symmetry_transforms
+from pppkit.geometry import pad_symmetries, symmetry_transforms
+from pppkit.losses import PoseLoss, center_depth_loss, point_matching_loss
 
 D = torch.float64
 FLIP_X = [1, 0, 0, 0, 0, -1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1]

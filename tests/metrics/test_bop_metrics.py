@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from pppkit.losses import pad_symmetries, symmetry_transforms
+from pppkit.geometry import pad_symmetries, symmetry_transforms
 from pppkit.metrics import MSPD_THRESHOLDS, MSSD_THRESHOLDS, average_recall, bop, mspd, mssd
 
 D = torch.float64

@@ -8,9 +8,9 @@ import socket
 import pytest
 import torch
 
-from pppkit.lit.report import evaluator_markdown
-from pppkit.losses import pad_symmetries, symmetry_transforms
+from pppkit.geometry import pad_symmetries, symmetry_transforms
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
+from pppkit.reporting.report import evaluator_markdown
 
 D = torch.float64
 N = 12

@@ -9,7 +9,7 @@ import pytest
 import torch
 from torch import nn
 
-from pppkit.lit.module import plain
+from pppkit.config import plain
 from pppkit.models import (
     INPUT_NAMES,
     PoseGraph,
@@ -156,7 +156,7 @@ def test_pose_graph_matches_predictor_path():
 
 
 def test_export_command_composes_and_refuses_unknown_formats(tmp_path):
-    from pppkit.lit.export import run_export
+    from pppkit.apps.export import run_export
 
     cfg = compose("export", ["ckpt=x.ckpt", "formats=[onnx]", "opset=20"])
     assert list(cfg.formats) == ["onnx"] and cfg.opset == 20
@@ -168,7 +168,7 @@ def test_export_command_composes_and_refuses_unknown_formats(tmp_path):
 def test_export_command_writes_a_program_that_matches(tmp_path, capsys):
     import json
 
-    from pppkit.lit.export import run_export
+    from pppkit.apps.export import run_export
 
     net = tiny_net()
     ckpt = tmp_path / "tiny.ckpt"

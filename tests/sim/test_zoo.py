@@ -6,7 +6,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from pppkit.data import ObjectMeta
-from pppkit.losses import symmetry_transforms
+from pppkit.geometry import symmetry_transforms
 from pppkit.sim import (
     DEFAULT_CAMERA,
     OBJECT_NAMES,
