@@ -3,7 +3,7 @@
 Command lines are collected from README.md, docs/*.md, the comments of the yaml files under
 pppkit/conf and the docstrings and comments of pppkit/**/*.py; each one's overrides are composed
 against its primary config (``pppkit-train`` → train.yaml, ``pppkit-eval`` → eval.yaml,
-``pppkit-render`` → render.yaml, ``pppkit-demo`` / ``python -m pppkit.lit.demo`` → train.yaml
+``pppkit-render`` → render.yaml, ``pppkit-demo`` / ``python -m pppkit.apps.demo`` → train.yaml
 with ``experiment=demo`` first, as the demo composes it). Compose only: nothing runs.
 """
 
@@ -31,7 +31,7 @@ PRIMARY = {
     "pppkit-export": ("export", []),
     "pppkit-demo": ("train", ["experiment=demo"]),
     "pppkit-study": ("study", []),
-    "python -m pppkit.lit.demo": ("train", ["experiment=demo"]),
+    "python -m pppkit.apps.demo": ("train", ["experiment=demo"]),
 }
 HYDRA_FLAGS = {"-m", "--multirun"}
 FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--out", "--steps", "--threads"}  # Hydra's, then the demo's
@@ -129,12 +129,12 @@ for _where, _command, _overrides in COMMANDS:
 
 def test_commands_are_found_everywhere():
     places = {where.split(":")[0] for where, _, _ in COMMANDS}
-    assert {"README.md", "docs/experiments.md", "pppkit/conf/render.yaml", "pppkit/lit/cli.py"} <= places
+    assert {"README.md", "docs/experiments.md", "pppkit/conf/render.yaml", "pppkit/apps/cli.py"} <= places
     assert {cmd for _, cmd, _ in COMMANDS} >= {
         "pppkit-train",
         "pppkit-eval",
         "pppkit-render",
-        "python -m pppkit.lit.demo",
+        "python -m pppkit.apps.demo",
     }
     assert len(COMMANDS) > 40
 

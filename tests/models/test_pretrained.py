@@ -86,7 +86,7 @@ def test_mismatches_are_named(tmp_path):
 
 
 def test_checkpoint_rebuild_does_not_need_the_pretrained_file(tmp_path):
-    from pppkit.lit.checkpoint import net_from_checkpoint
+    from pppkit.inference.checkpoint import net_from_checkpoint
 
     path = tmp_path / "resnet18.pth"
     torch.save(pppkit_resnet_as_torchvision(18, seed=2), path)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from hydra import compose, initialize_config_module
 
+from pppkit.apps.data import build_datamodule, object_info
 from pppkit.data import DEFAULT_CAMERA, PolarDataModule, write_dataset
-from pppkit.lit.data import build_datamodule, object_info
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
-from pppkit.lit.run import run_train
+from pppkit.apps.train import run_train
 from pppkit.study import expand_study, train_overrides
 from pppkit.study.resolvers import register_resolvers
 
