@@ -19,6 +19,7 @@ __all__ = [
     "UntrustedTargetError",
     "config_differences",
     "config_targets",
+    "instantiate_config",
     "instantiate_trusted",
     "plain",
     "with_defaults",
@@ -163,11 +164,33 @@ def instantiate_trusted(
                 f"pppkit. or a trusted module; if you trust the code of {top!r}, pass trust=[{top!r}] "
                 f"(on the command line: trust=[{top}])"
             )
+    return instantiate_config(cfg)
+
+
+def instantiate_config(cfg: Mapping[str, Any]) -> Any:
+    """``hydra.utils.instantiate`` of a config the user composed (no trust check), nested containers as plain types.
+
+    The module of each ``_target_`` is imported first, so a missing user module fails with its
+    name rather than Hydra's generic "Error locating target". For configs read from a file use
+    :func:`instantiate_trusted`.
+
+    Example:
+        >>> instantiate_config({"_target_": "pppkit.geometry.RoiConfig", "in_size": 32, "out_size": 8}).in_size
+        32
+    """
+    for _, target in config_targets(cfg):
         if "." in target:
             importlib.import_module(target.rsplit(".", 1)[0])
+    from hydra.errors import InstantiationException
     from hydra.utils import instantiate
 
-    return instantiate(dict(cfg), _convert_="all")
+    try:
+        return instantiate(plain(cfg), _convert_="all")
+    except InstantiationException as err:
+        # the constructor's own error (it names the argument) instead of Hydra's wrapper around it
+        if err.__cause__ is not None:
+            raise err.__cause__ from None
+        raise
 
 
 def config_differences(a: Any, b: Any, path: str = "") -> list[str]:

@@ -75,14 +75,14 @@ def ensure_dataset(data_cfg: Mapping[str, Any], *, force: bool = False, progress
     return Path(cfg["root"])
 
 
-def build_datamodule(data_cfg: Mapping[str, Any], in_size: int, out_size: int, seed: int) -> Any:
-    """:class:`~pppkit.data.PolarDataModule` from a ``data`` config and the model's ROI sizes."""
+def build_datamodule(data_cfg: Mapping[str, Any], seed: int) -> Any:
+    """:class:`~pppkit.data.PolarDataModule` from a ``data`` config (its ``roi`` node: the ROI geometry)."""
     from pppkit.data import PolarDataModule
 
     cfg = plain(data_cfg)
     kwargs = {k: v for k, v in cfg.items() if k not in DATAMODULE_EXCLUDE}
     camera = camera_from_config(cfg.get("camera")) if cfg.get("root") is None else None
-    return PolarDataModule(**kwargs, in_size=int(in_size), out_size=int(out_size), seed=int(seed), camera=camera)
+    return PolarDataModule(**kwargs, seed=int(seed), camera=camera)
 
 
 def object_info(datamodule: Any) -> list[dict[str, Any]]:

@@ -96,10 +96,11 @@ def _demo_markdown(cfg: Any, before: Any, trained: Any, timings: dict[str, float
             f"lr factors {dict(cfg.get('lr_factors') or {})}, Patch-PnP teacher steps {cfg.get('teacher', {}).get('steps', 0)}, "
             f"loss weights {dict(cfg.loss.pose)} / {dict(cfg.loss.geometry)}",
             f"- model selection: {after.report['info'].get('checkpoint_selected_by', 'n/a')}; the test split was evaluated once, after training",
-            f"- model: variant {cfg.model.variant}, ResNet-{cfg.model.encoder_depth} of width {cfg.model.get('encoder_width', 64)}, "
-            f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder_width}, "
-            f"mask attention {cfg.model.get('mask_attention', 'none')}, Patch-PnP {dict(cfg.model.get('patch_pnp') or {})}, "
-            f"gradient into the maps x{cfg.model.get('pnp_grad', 1.0):.3g}",
+            f"- model: {cfg.model._target_.rsplit('.', 1)[-1]}, branches {[k for k, v in cfg.model.branches.items() if v]} "
+            f"(ResNet-{cfg.model_size.encoder_depth} of width {cfg.model_size.encoder_width}), "
+            f"ROI {cfg.model.in_size} → {cfg.model.out_size}, decoder width {cfg.model.decoder.width}, "
+            f"mask attention {cfg.model.mask_attention}, Patch-PnP {dict(cfg.model_size.pnp)}, "
+            f"gradient into the maps x{cfg.model.pnp_grad:.3g}",
             f"- time: render {timings['render_s']:.0f} s, untrained eval {timings['eval_untrained_s']:.0f} s, "
             f"train + eval {timings['train_and_eval_s']:.0f} s, total {timings['total_s']:.0f} s",
             "",
@@ -122,15 +123,13 @@ def _evaluate_untrained(cfg: Any, datamodule: Any, out: Path) -> Any:
     import lightning as L
 
     from pppkit.apps.data import object_info
+    from pppkit.config import instantiate_config
     from pppkit.reporting.evaluation import evaluate_net
-    from pppkit.training.module import PPPLitModule
 
     objects = object_info(datamodule)
     L.seed_everything(cfg.seed, workers=True, verbose=False)
-    untrained = PPPLitModule(
-        model=cfg.model, objects=objects, optim=cfg.optim, scheduler=cfg.scheduler, loss=cfg.loss, pnp=cfg.pnp
-    )
-    return evaluate_net(untrained.net, datamodule, cfg.eval, cfg.pnp, out, objects=objects, meta={"model": "untrained"})
+    untrained = instantiate_config(cfg.model).eval()
+    return evaluate_net(untrained, datamodule, cfg.eval, cfg.pnp, out, objects=objects, meta={"model": "untrained"})
 
 
 def _plot_curve(metrics_csv: Path, path: Path, primary: str) -> Path | None:
@@ -155,6 +154,9 @@ def run_demo(
     threads: int | None = None,
 ) -> dict[str, Any]:
     """Run the demo end to end; returns a summary dict (also written to ``<out_dir>/demo.json``).
+
+    Long because it is the demo's script: four numbered steps (render, untrained evaluation, train
+    and evaluate, summary) with their progress lines and timings, in the order a user reads them.
 
     Args:
         out_dir: where the run goes (``train/``, ``untrained/``, ``demo.md``, ``demo.json``,
@@ -188,7 +190,7 @@ def run_demo(
     ensure_dataset(cfg.data)
     timings["render_s"] = time.perf_counter() - t0
 
-    datamodule = build_datamodule(cfg.data, cfg.model.in_size, cfg.model.out_size, cfg.seed)
+    datamodule = build_datamodule(cfg.data, cfg.seed)
     print("[demo] 2/4 evaluating the untrained network (the training run's initialisation)", flush=True)
     t0 = time.perf_counter()
     before = _evaluate_untrained(cfg, datamodule, out / "untrained")

@@ -10,10 +10,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from pppkit.apps.data import build_datamodule, ensure_dataset
+from pppkit.config import plain
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.reporting.evaluation import EvalOutcome, evaluate_net
 
-__all__ = ["data_config_from_run", "run_eval"]
+__all__ = ["data_config_from_run", "evaluation_roi", "run_eval"]
 
 
 def _override_key(override: str) -> str:
@@ -26,11 +27,9 @@ def data_config_from_run(
 ) -> DictConfig:
     """The data config an evaluation of ``cfg.ckpt`` should use, given the command-line overrides.
 
-    The training data with the ``data.*`` overrides applied on top: the data config stored in the
-    checkpoint (``hyper_parameters["data"]["config"]``, root absolute), or for a checkpoint
-    written before checkpoints carried it, the run's ``config.yaml`` (the parent of
-    ``checkpoints/``). The composed ``cfg.data`` when ``data=...`` chose a data config or
-    ``cfg.data_from_run`` is false.
+    The training data the checkpoint records (``hyper_parameters["data"]["config"]``, root
+    absolute) with the ``data.*`` overrides applied on top; the composed ``cfg.data`` when
+    ``data=...`` chose a data config or ``cfg.data_from_run`` is false.
 
     Args:
         cfg: a composed ``eval.yaml``.
@@ -38,56 +37,72 @@ def data_config_from_run(
         checkpoint: the loaded checkpoint (default: read ``cfg.ckpt``).
 
     Raises:
-        ValueError: neither the checkpoint nor its run folder says what it was trained on (choose
-            the data with ``data=...``).
+        ValueError: the checkpoint does not record what it was trained on (a model trained on a
+            DataModule given in Python): choose the data with ``data=...``.
     """
     keys = [_override_key(o) for o in overrides if not o.startswith("~")]
     if not cfg.get("data_from_run", True) or "data" in keys:
         return cfg.data
     ckpt = load_checkpoint(cfg.ckpt) if checkpoint is None else checkpoint
     record = ckpt.get("hyper_parameters", {}).get("data") or {}
-    path = Path(str(cfg.ckpt)).resolve().parent.parent / "config.yaml"
-    if record.get("config") is not None:
-        data = OmegaConf.create(record["config"])
-    elif path.is_file():
-        run_cfg = OmegaConf.load(path)
-        if "data" not in run_cfg:
-            raise ValueError(f"{path}: no 'data' section (not a pppkit-train config?)")
-        data = run_cfg.data
-    else:
+    if record.get("config") is None:
         raise ValueError(
-            f"{cfg.ckpt}: the checkpoint does not record its training data (written by an older pppkit) and "
-            f"there is no training config next to it ({path}). Choose the data to evaluate on: data=... "
-            "(e.g. data=layout data.root=/path/to/data data.objects=[...]) or data_from_run=false with data.* overrides."
+            f"{cfg.ckpt}: the checkpoint does not record its training data (it was trained on a DataModule given "
+            "in Python). Choose the data to evaluate on: data=... (e.g. data=layout data.root=/path/to/data "
+            "data.objects=[...]) or data_from_run=false with data.* overrides."
         )
+    data = OmegaConf.create(record["config"])
     for key in keys:
         if key.startswith("data."):
             OmegaConf.update(data, key[len("data.") :], OmegaConf.select(cfg, key), force_add=True)
     return data
 
 
+def evaluation_roi(
+    checkpoint: Mapping[str, Any], net: Any, cfg: DictConfig, overrides: Sequence[str]
+) -> dict[str, Any]:
+    """The ROI geometry of an evaluation: the checkpoint's, with the command line's ``data.roi.*`` on top.
+
+    Raises:
+        ValueError: an override changes ``in_size`` or ``out_size`` (the model's, not an evaluation choice).
+    """
+    roi = dict(checkpoint["hyper_parameters"].get("roi") or {"in_size": net.in_size, "out_size": net.out_size})
+    for key in (_override_key(o) for o in overrides if not o.startswith("~")):
+        if key.startswith("data.roi."):
+            roi[key[len("data.roi.") :]] = plain(OmegaConf.select(cfg, key))
+    if (roi["in_size"], roi["out_size"]) != (net.in_size, net.out_size):
+        raise ValueError(
+            f"data.roi: in_size/out_size {roi['in_size']}/{roi['out_size']} differ from the model's "
+            f"{net.in_size}/{net.out_size}; they come from the checkpoint"
+        )
+    return roi
+
+
 def run_eval(
     cfg: DictConfig, run_dir: str | Path, *, datamodule: Any = None, overrides: Sequence[str] | None = None
 ) -> EvalOutcome:
-    """Evaluate ``cfg.ckpt`` on the test split of ``cfg.data`` (sizes from the checkpoint).
+    """Evaluate ``cfg.ckpt`` on the test split of ``cfg.data``; the model and its ROI come from the checkpoint.
 
-    ``overrides`` (the command line, as ``pppkit-eval`` passes them) switch the data config to the
-    training data the checkpoint records (:func:`data_config_from_run`); without them ``cfg.data``
-    is used as composed. A dataset rendered with other settings than that config asks for is
-    refused (:func:`~pppkit.apps.data.ensure_dataset`), and so is data of objects the model does
-    not know (:func:`evaluate_net`).
+    The model is rebuilt from the checkpoint's config, trusting pppkit and ``cfg.trust``
+    (:func:`~pppkit.inference.net_from_checkpoint`). ``overrides`` (the command line, as
+    ``pppkit-eval`` passes them) switch the data config to the training data the checkpoint
+    records (:func:`data_config_from_run`); without them ``cfg.data`` is used as composed. The ROIs
+    are cut as the model was trained (:func:`evaluation_roi`). A dataset rendered with other
+    settings than that config asks for is refused (:func:`~pppkit.apps.data.ensure_dataset`), and
+    so is data of objects the model does not know (:func:`evaluate_net`).
     """
     ckpt = load_checkpoint(cfg.ckpt)
-    if overrides is not None:
-        cfg = cfg.copy()
-        with open_dict(cfg):
-            cfg.data = data_config_from_run(cfg, overrides, ckpt)
     torch.manual_seed(cfg.seed)
-    net = net_from_checkpoint(ckpt)
+    net = net_from_checkpoint(ckpt, list(cfg.get("trust") or []), source=str(cfg.ckpt))
+    cfg = cfg.copy()
+    with open_dict(cfg):
+        if overrides is not None:
+            cfg.data = data_config_from_run(cfg, overrides, ckpt)
+        cfg.data.roi = evaluation_roi(ckpt, net, cfg, overrides or [])
     hp = ckpt["hyper_parameters"]
     if datamodule is None:
         ensure_dataset(cfg.data)
-        datamodule = build_datamodule(cfg.data, hp["model"]["in_size"], hp["model"]["out_size"], cfg.seed)
+        datamodule = build_datamodule(cfg.data, cfg.seed)
     meta = {
         "checkpoint": str(cfg.ckpt),
         "global_step": int(ckpt.get("global_step", -1)),

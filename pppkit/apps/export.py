@@ -30,7 +30,7 @@ def run_export(cfg: Mapping[str, Any], out_dir: str | Path) -> dict[str, Any]:
         raise ValueError(f"formats: expected a non-empty subset of {sorted(EXPORT_FORMATS)}, got {formats}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    net = net_from_checkpoint(load_checkpoint(cfg["ckpt"]))
+    net = net_from_checkpoint(load_checkpoint(cfg["ckpt"]), list(cfg.get("trust") or []), source=str(cfg["ckpt"]))
     check = example_inputs(net, batch=int(cfg.get("check_batch", 3)), seed=int(cfg.get("seed", 0)))
     summary: dict[str, Any] = {
         "checkpoint": str(cfg["ckpt"]),

@@ -13,6 +13,8 @@ from lightning.pytorch.callbacks import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from pppkit.apps.data import build_datamodule, ensure_dataset, object_info
+from pppkit.config import config_differences, instantiate_config, plain
+from pppkit.geometry import RoiConfig
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.reporting.curves import plot_learning_curve
 from pppkit.reporting.evaluation import EvalOutcome, evaluate_net
@@ -20,7 +22,7 @@ from pppkit.reporting.provenance import data_record, with_absolute_root
 from pppkit.training.module import PPPLitModule
 from pppkit.training.trainer import make_trainer
 
-__all__ = ["TrainOutcome", "run_train", "selection_note"]
+__all__ = ["TrainOutcome", "check_same_model", "run_train", "selection_note"]
 
 
 @dataclass
@@ -49,7 +51,13 @@ def run_train(
     datamodule: L.LightningDataModule | None = None,
     callbacks: Sequence[Callback] = (),
 ) -> TrainOutcome:
-    """Train PPP-Net as configured; then (``cfg.eval_after_fit``) evaluate the best checkpoint.
+    """Train the configured pose model (``cfg.model``, any ``_target_``); then (``cfg.eval_after_fit``) evaluate the best checkpoint.
+
+    The model is instantiated from ``cfg.model`` right after seeding, and its resolved config is
+    stored in the checkpoint beside the ROI geometry (``cfg.data.roi``). Resuming (``cfg.resume``)
+    from a checkpoint of another model config fails with one line naming the differing keys.
+    The body is one sequence (data, model, trainer, fit, the chosen checkpoint, its evaluation)
+    read top to bottom; each step is a call, and splitting it would only pass the same locals around.
 
     Args:
         cfg: a composed ``train.yaml``.
@@ -66,12 +74,17 @@ def run_train(
     from_config = datamodule is None or _same_root(datamodule, cfg.data)
     if datamodule is None:
         ensure_dataset(cfg.data)
-        datamodule = build_datamodule(cfg.data, cfg.model.in_size, cfg.model.out_size, cfg.seed)
+        datamodule = build_datamodule(cfg.data, cfg.seed)
     objects = object_info(datamodule)
     data = data_record(cfg.data, [str(o["name"]) for o in objects]) if from_config else None
+    model_cfg = plain(cfg.model)
+    if cfg.resume:
+        check_same_model(load_checkpoint(cfg.resume), model_cfg, str(cfg.resume))
     L.seed_everything(cfg.seed, workers=True, verbose=False)  # right before the init: the demo rebuilds it
     module = PPPLitModule(
-        model=cfg.model,
+        model=instantiate_config(model_cfg),
+        model_config=model_cfg,
+        roi=None if getattr(datamodule, "roi", None) is None else RoiConfig.from_any(datamodule.roi).to_dict(),
         objects=objects,
         optim=cfg.optim,
         scheduler=cfg.scheduler,
@@ -103,7 +116,7 @@ def run_train(
         plot_learning_curve(metrics_csv, run_dir / "learning_curve.png", val_key=f"val/{cfg.pnp.primary}/add_s@0.1d")
     if cfg.eval_after_fit and ckpt is not None and trainer.is_global_zero:
         loaded = load_checkpoint(ckpt)
-        net = net_from_checkpoint(loaded)
+        net = net_from_checkpoint(loaded, model=instantiate_config(model_cfg), source=str(ckpt))
         meta = {
             "checkpoint": str(ckpt),
             "global_step": int(loaded.get("global_step", -1)),
@@ -120,6 +133,26 @@ def run_train(
             trained_on=data,
         )
     return outcome
+
+
+def check_same_model(ckpt: Mapping[str, Any], model_cfg: Mapping[str, Any], source: str) -> None:
+    """Raise ``ValueError`` in one line naming the keys where a checkpoint's model config differs from the run's.
+
+    Example:
+        >>> check_same_model({"hyper_parameters": {"model": {"_target_": "a.B", "width": 32}}},
+        ...                  {"_target_": "a.B", "width": 64}, "last.ckpt")
+        Traceback (most recent call last):
+        ...
+        ValueError: last.ckpt: the checkpoint's model differs from this run's in model.width; resume with the model it was trained with (the run's config.yaml next to checkpoints/ names it)
+    """
+    stored = ckpt["hyper_parameters"].get("model")
+    keys = ["model" if k == "(top level)" else f"model.{k}" for k in config_differences(stored, model_cfg)]
+    if keys:
+        shown = ", ".join(keys[:8]) + (f" and {len(keys) - 8} more" if len(keys) > 8 else "")
+        raise ValueError(
+            f"{source}: the checkpoint's model differs from this run's in {shown}; resume with the model it was "
+            "trained with (the run's config.yaml next to checkpoints/ names it)"
+        )
 
 
 def _same_root(datamodule: Any, data_cfg: Mapping[str, Any]) -> bool:

@@ -2,10 +2,10 @@
 # CSVs (one per solver) and pictures into the run directory.
 #   pppkit-eval ckpt=outputs/train/<run>/checkpoints/best.ckpt
 #   pppkit-eval ckpt=... data=layout data.root=/data/ppp_real/cup
-# The model configuration comes from the checkpoint. The test set is the training data the
-# checkpoint records (its data config, root absolute; for older checkpoints <run>/config.yaml next
-# to checkpoints/) with any data.* overrides on top, unless data=... picks a data config or
-# data_from_run=false (then the composed `data` below). Data of objects the model does not know is
+# The model (its composed config, rebuilt trusting pppkit and `trust`) and the ROI geometry come
+# from the checkpoint; data.roi.* overrides other than the sizes apply on top. The test set is the
+# training data the checkpoint records (its data config, root absolute) with any data.* overrides
+# on top, unless data=... picks a data config or data_from_run=false (then the composed `data` below). Data of objects the model does not know is
 # refused; the first line printed names the dataset, split, ROI count, objects and fingerprint.
 defaults:
   - data: simulated
@@ -13,6 +13,7 @@ defaults:
   - _self_
 
 ckpt: ???              # path to a pppkit checkpoint (best.ckpt / last.ckpt)
+trust: []              # modules whose callables a checkpoint's model config may name besides pppkit's, e.g. [mypkg]
 data_from_run: true    # evaluate on the training run's data config (see above)
 device: cpu            # cpu | cuda | cuda:0 ...
 seed: 0

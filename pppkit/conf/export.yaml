@@ -4,6 +4,7 @@
 #   pppkit-export ckpt=... formats=[onnx] opset=20 check=false
 # Needs the export extra for ONNX: pip install 'pppkit[export]'.
 ckpt: ???              # path to a pppkit checkpoint (best.ckpt / last.ckpt)
+trust: []              # modules whose callables a checkpoint's model config may name besides pppkit's, e.g. [mypkg]
 formats: [onnx, pt2]   # onnx (pppnet.onnx) and/or pt2 (pppnet.pt2, torch.export.save)
 opset: 18              # ONNX opset (>= 18)
 check: true            # compare each graph with eager PyTorch on example ROIs (max abs difference per output)

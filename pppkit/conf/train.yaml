@@ -23,7 +23,7 @@ loss:                  # kwargs of pppkit.losses.PoseLoss / GeometryLoss (term w
   geometry: {w_mask: 1.0, w_nocs: 1.0, w_normals: 1.0, mask_kind: l1}
 teacher:               # Patch-PnP sees ground-truth NOCS/normals for a share 1 - step/steps of the samples
   steps: 0             # during the first `steps` optimisation steps; 0 = off (the paper)
-lr_factors: {}         # lr factor per part of PPPNet, e.g. {pnp: 0.25}: Patch-PnP at a quarter of optim.lr
+lr_factors: {}         # lr factor per child module of the model, e.g. {pnp: 0.25}: PPP-Net's Patch-PnP at a quarter of optim.lr
 checkpoint:
   monitor: val/${pnp.primary}/add_s@0.1d   # mean ADD(-S) recall at 0.1 d of the primary solver
   mode: max

@@ -36,12 +36,13 @@ class PolarDataModule(LightningDataModule):
     Args:
         root: dataset folder or ``None`` for the on-the-fly simulator.
         objects: object names (folders on disk / zoo names or mesh configs for the simulator).
-        in_size / out_size: ROI input side and output map side (paper 256 / 64; CPU 128 / 32).
+        roi: the ROI geometry (:class:`~pppkit.geometry.RoiConfig` or a mapping of its fields, the
+            config node ``data.roi``): input side and output map side (paper 256 / 64; CPU 128 /
+            32), padding, dynamic zoom-in at training and test-time box jitter. Default ``RoiConfig()``.
         batch_size / val_batch_size: loader batch sizes (``val_batch_size`` defaults to ``batch_size``).
         num_workers: loader workers; pin_memory: pinned host memory (only when CUDA is available).
         seed: seed of shuffling, augmentation and simulated scenes.
-        padding / zoom_scale / zoom_shift: ROI padding and dynamic zoom-in (training).
-        test_bbox: ``"gt"`` or ``"pred"`` (``pred_bbox.json``) boxes at validation/test; bbox_jitter: test-time jitter.
+        test_bbox: ``"gt"`` or ``"pred"`` (``pred_bbox.json``) boxes at validation/test.
         test_detections: with ``test_bbox="pred"``, a BOP detections JSON used instead of
             ``pred_bbox.json`` (see :class:`~pppkit.data.PolarPoseDataset`).
         num_points: model points per object.
@@ -68,7 +69,7 @@ class PolarDataModule(LightningDataModule):
             epoch and brings nothing); with ``num_workers=0`` it lives in the main process.
 
     Example:
-        >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
+        >>> dm = PolarDataModule(None, ["can"], roi={"in_size": 32, "out_size": 8}, batch_size=2, num_workers=0,
         ...                      train_length=2, val_length=2, camera={"scale": 0.2})
         >>> dm.setup("fit")
         >>> batch = next(iter(dm.train_dataloader()))
@@ -80,18 +81,13 @@ class PolarDataModule(LightningDataModule):
         self,
         root: str | None = None,
         objects: Sequence[Any] | str | None = None,
-        in_size: int = 256,
-        out_size: int = 64,
+        roi: RoiConfig | Mapping[str, Any] | None = None,
         batch_size: int = 8,
         num_workers: int = 2,
         pin_memory: bool = True,
         seed: int = 0,
-        padding: float = 1.5,
-        zoom_scale: Sequence[float] = (0.75, 1.25),
-        zoom_shift: float = 0.25,
         test_bbox: str = "gt",
         test_detections: str | None = None,
-        bbox_jitter: float = 0.0,
         num_points: int = 1000,
         val_split: str = "val",
         train_length: int = 1000,
@@ -129,7 +125,6 @@ class PolarDataModule(LightningDataModule):
             raise ValueError(f"val_fraction must be in [0, 1), got {val_fraction}")
         self.root = root
         self.objects = list(objects) if isinstance(objects, Sequence) and not isinstance(objects, str) else objects
-        self.in_size, self.out_size = int(in_size), int(out_size)
         self.batch_size = int(batch_size)
         self.val_batch_size = int(val_batch_size) if val_batch_size is not None else self.batch_size
         self.num_workers, self.pin_memory, self.seed = (
@@ -137,7 +132,8 @@ class PolarDataModule(LightningDataModule):
             bool(pin_memory),
             int(seed),
         )
-        self.roi = RoiConfig(self.in_size, self.out_size, padding, tuple(zoom_scale), zoom_shift, bbox_jitter)
+        self.roi = RoiConfig.from_any(roi)
+        self.in_size, self.out_size = self.roi.in_size, self.roi.out_size
         self.num_points = int(num_points)
         self.test_bbox, self.val_split = test_bbox, val_split
         self.test_detections = None if test_detections is None else str(test_detections)

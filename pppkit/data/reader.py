@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pppkit.io._json import read_json
 from pppkit.sim import OBJECT_MATERIALS, Material, ObjectModel, object_from_mesh
 
 from .layout import (
@@ -31,10 +31,7 @@ def load_pred_boxes(folder: Path) -> dict[int, np.ndarray]:
     path = folder / "pred_bbox.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: pred_bbox.json not found (bbox='pred')")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    data = read_json(path)
     out = {}
     for key, value in data.items():
         if isinstance(value, list) and value and isinstance(value[0], (dict, list)):

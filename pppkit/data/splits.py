@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from pppkit.io._json import read_json
 
 from .sampling import seed_from
 
@@ -136,10 +137,7 @@ def load_split(root: str | Path) -> dict[str, Any]:
     path = Path(root) / "split.json"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: split file not found (write it, or use split='all')")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    data = read_json(path)
     for key in ("train", "test", "val"):
         if (key != "val" or key in data) and not isinstance(data.get(key), dict):
             raise ValueError(f"{path}: missing key {key!r} (a mapping object name -> image ids)")

@@ -8,6 +8,7 @@ kornia (``kornia.geometry.conversions``, ``kornia.geometry.camera.project_points
 
 from pppkit.geometry.box import BoxViews, render_box_nocs, sample_box_views
 from pppkit.geometry.camera import inverse_3x3
+from pppkit.geometry.points import project_points, transform_points
 from pppkit.geometry.roi import (
     bbox_to_roi,
     coordinate_map,
@@ -43,6 +44,7 @@ __all__ = [
     "inverse_3x3",
     "matrix_to_rot6d",
     "pad_symmetries",
+    "project_points",
     "render_box_nocs",
     "roi_intrinsics",
     "roi_pixel_grid",
@@ -52,4 +54,5 @@ __all__ = [
     "site_decode",
     "site_encode",
     "symmetry_transforms",
+    "transform_points",
 ]

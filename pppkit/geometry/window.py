@@ -7,8 +7,9 @@ and serving cut the same ROIs.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -32,7 +33,7 @@ class RoiConfig:
     """Geometry of the ROIs cut from frames: sizes, padding, dynamic zoom-in and test-time jitter.
 
     One frozen value shared by the datasets, the DataModule and the
-    :class:`~pppkit.inference.Predictor` (its defaults are those of ``conf/data/*.yaml``).
+    :class:`~pppkit.inference.Predictor` (the config node ``data.roi``).
 
     Args:
         in_size: ROI input side ``S`` (paper 256).
@@ -63,6 +64,32 @@ class RoiConfig:
         object.__setattr__(self, "zoom_scale", tuple(float(z) for z in self.zoom_scale))
         object.__setattr__(self, "zoom_shift", float(self.zoom_shift))
         object.__setattr__(self, "bbox_jitter", float(self.bbox_jitter))
+
+    @classmethod
+    def from_any(cls, roi: RoiConfig | Mapping[str, Any] | None) -> RoiConfig:
+        """A :class:`RoiConfig` from itself, a mapping of its fields (a config node) or None (the defaults).
+
+        Example:
+            >>> RoiConfig.from_any({"in_size": 64, "out_size": 16, "zoom_scale": [0.9, 1.1]}).zoom_scale
+            (0.9, 1.1)
+        """
+        if roi is None or isinstance(roi, RoiConfig):
+            return roi or cls()
+        if not isinstance(roi, Mapping):
+            raise TypeError(f"roi: expected a RoiConfig or a mapping of its fields, got {type(roi).__name__}")
+        unknown = sorted(set(roi) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"roi: unknown keys {unknown}; a RoiConfig has {sorted(cls.__dataclass_fields__)}")
+        return cls(**roi)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for configs and checkpoints (:meth:`from_any` reads it back).
+
+        Example:
+            >>> RoiConfig.from_any(RoiConfig(32, 8).to_dict()) == RoiConfig(32, 8)
+            True
+        """
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     def square(
         self, boxes: Tensor, *, zoom_in: bool = False, generator: torch.Generator | None = None

@@ -10,7 +10,7 @@
 Importing this package loads neither Lightning nor the simulator.
 """
 
-from pppkit.inference.checkpoint import NET_PREFIX, CheckpointError, load_checkpoint, net_from_checkpoint
+from pppkit.inference.checkpoint import NET_PREFIX, CheckpointError, load_checkpoint, load_weights, net_from_checkpoint
 from pppkit.inference.predictor import Predictor, RawImageOptions, image_to_quad
 from pppkit.inference.rois import METHODS, STAGES, RoiPrediction, predict_rois
 
@@ -24,6 +24,7 @@ __all__ = [
     "RoiPrediction",
     "image_to_quad",
     "load_checkpoint",
+    "load_weights",
     "net_from_checkpoint",
     "predict_rois",
 ]

@@ -20,6 +20,7 @@ from torch import Tensor
 from pppkit.geometry import RoiConfig, clip_window, coordinate_map, crop_roi, roi_intrinsics
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.inference.rois import METHODS, RoiPrediction, predict_rois
+from pppkit.models import PoseModel
 from pppkit.polar import PolarPriors, demosaic, saturated_pixels, sensor_counts, view_directions
 
 __all__ = ["Predictor", "RawImageOptions", "image_to_quad"]
@@ -103,18 +104,38 @@ def _check_boxes(boxes: Tensor, height: int, width: int) -> None:
             raise ValueError(f"boxes[{i}] = {box} (x, y, w, h) lies entirely outside the {width}x{height} image")
 
 
+def _serving_roi(stored: Mapping[str, Any] | None, override: Mapping[str, Any] | None, net: PoseModel) -> RoiConfig:
+    """The checkpoint's ROI with the caller's fields on top, its sizes checked against the model's."""
+    fields = {**(stored or {"in_size": net.in_size, "out_size": net.out_size}), **dict(override or {})}
+    roi = RoiConfig.from_any(fields)
+    if (roi.in_size, roi.out_size) != (net.in_size, net.out_size):
+        raise ValueError(
+            f"roi: in_size/out_size {roi.in_size}/{roi.out_size} differ from the model's "
+            f"{net.in_size}/{net.out_size}; they are the model's, not a serving choice"
+        )
+    return roi
+
+
 class Predictor:
-    """Load a PPP-Net checkpoint and estimate poses of given objects in given boxes.
+    """Load a ``pppkit-train`` checkpoint of any pose model and estimate poses of given objects in given boxes.
+
+    The ROIs are cut with the geometry the model was trained with (the checkpoint's
+    :class:`~pppkit.geometry.RoiConfig`), exactly as the test-time data pipeline cuts them.
 
     Args:
         checkpoint: path to a ``.ckpt`` from ``pppkit-train`` (or a dict from :func:`~pppkit.inference.checkpoint.load_checkpoint`).
         device: where to run (``"cpu"``, ``"cuda"``).
+        trust: modules the checkpoint's model config may name besides pppkit (a user's own model,
+            e.g. ``["mypkg"]``; see :func:`~pppkit.inference.net_from_checkpoint`).
+        model: the model to load the weights into, for a checkpoint of a model built in Python.
         objects: per-object facts, overriding / extending the checkpoint's: a sequence of dicts (or a
             dict obj_id → dict) with ``obj_id``, ``eta`` (refractive index for the priors) and
             ``extents`` (3 floats, metres); ``name`` optional.
-        methods: solvers to run, ``"patch"`` and/or ``"ransac"``.
+        methods: solvers to run, ``"patch"`` and/or ``"ransac"``; None: every solver the model supports.
         ransac: keyword arguments of :func:`pppkit.pnp.dense_ransac_pnp` (default: the checkpoint's).
-        padding: ROI side relative to the longer box side (the data pipeline's 1.5).
+        roi: :class:`~pppkit.geometry.RoiConfig` fields that override the checkpoint's (e.g.
+            ``{"padding": 1.25}`` for detections with another margin); ``in_size`` and ``out_size``
+            must stay the model's. None: the checkpoint's ROI, as training and evaluation cut it.
 
     Example (with a trained checkpoint)::
 
@@ -129,19 +150,23 @@ class Predictor:
         device: str | torch.device = "cpu",
         *,
         objects: Sequence[Mapping[str, Any]] | Mapping[int, Mapping[str, Any]] | None = None,
-        methods: Sequence[str] = METHODS,
+        methods: Sequence[str] | None = None,
         ransac: Mapping[str, Any] | None = None,
-        padding: float = 1.5,
+        roi: Mapping[str, Any] | None = None,
+        trust: Sequence[str] = (),
+        model: PoseModel | None = None,
     ) -> None:
         ckpt = checkpoint if isinstance(checkpoint, Mapping) else load_checkpoint(checkpoint)
         hp = ckpt["hyper_parameters"]
         self.device = torch.device(device)
-        self.net = net_from_checkpoint(ckpt).to(self.device)
-        self.in_size, self.out_size = int(hp["model"]["in_size"]), int(hp["model"]["out_size"])
-        self.methods = tuple(methods)
+        source = "checkpoint" if isinstance(checkpoint, Mapping) else str(checkpoint)
+        self.net = net_from_checkpoint(ckpt, trust, model=model, source=source).to(self.device)
+        self.in_size, self.out_size = self.net.in_size, self.net.out_size
+        self.methods = tuple(METHODS if self.net.predicts_pose else ("ransac",)) if methods is None else tuple(methods)
+        if "patch" in self.methods and not self.net.predicts_pose:
+            raise ValueError(f"methods: 'patch' needs a learned PnP head, and {type(self.net).__name__} has none")
         self.ransac = dict(hp.get("pnp", {}).get("ransac", {}) if ransac is None else ransac)
-        self.padding = float(padding)
-        self.roi = RoiConfig(self.in_size, self.out_size, self.padding)  # the test-time ROI of the datasets
+        self.roi = _serving_roi(hp.get("roi"), roi, self.net)
         self.objects: dict[int, dict[str, Any]] = {int(o["obj_id"]): dict(o) for o in hp.get("objects", [])}
         extra = objects.values() if isinstance(objects, Mapping) else (objects or [])
         for o in extra:

@@ -6,17 +6,12 @@ import torch
 from torch import Tensor, nn
 
 from pppkit._checks import check_shape
+from pppkit.geometry.points import transform_points
 
 __all__ = ["PoseLoss", "center_depth_loss", "point_matching_loss"]
 
 # Elements (B * chunk * P * 3) evaluated at once when searching the closest symmetric ground truth.
 _CHUNK_ELEMENTS = 1 << 24
-
-
-def _transform(R: Tensor, t: Tensor | None, points: Tensor) -> Tensor:
-    """``R x + t`` for R (..., 3, 3), t (..., 3) | None, points (..., P, 3)."""
-    out = points @ R.transpose(-1, -2)
-    return out if t is None else out + t.unsqueeze(-2)
 
 
 def _closest_by_rotation(R_pred: Tensor, R_gt: Tensor, sym_R: Tensor) -> Tensor:
@@ -111,12 +106,12 @@ def point_matching_loss(
             raise ValueError("sym_t given without sym_R")
         check_shape(sym_t, "sym_t", (B, sym_R.shape[1], 3), optional=True)
     with_t = t_pred is not None
-    pred = _transform(R_pred, t_pred, points)  # (B, P, 3)
+    pred = transform_points(R_pred, t_pred, points)  # (B, P, 3)
 
     if closest not in ("loss", "rotation"):
         raise ValueError(f"closest must be 'loss' or 'rotation', got {closest!r}")
     if sym_R is None:
-        gt = _transform(R_gt, t_gt, points)
+        gt = transform_points(R_gt, t_gt, points)
     else:
         # Closest symmetric ground truth per sample, chosen without gradient.
         with torch.no_grad():
@@ -130,7 +125,7 @@ def point_matching_loss(
         t_best = None
         if with_t:
             t_best = t_gt if sym_t is None else t_gt + (R_gt @ sym_t[idx, best, :, None])[..., 0]
-        gt = _transform(R_best, t_best, points)
+        gt = transform_points(R_best, t_best, points)
 
     per_sample = (pred - gt).abs().sum(-1).mean(-1)  # (B,)
     if extents is None:

@@ -8,8 +8,7 @@ import torch
 from torch import Tensor
 
 from pppkit._checks import check_pose_pair, check_shape
-
-from .pose import _project
+from pppkit.geometry.points import project_points
 
 __all__ = ["MSPD_THRESHOLDS", "MSSD_THRESHOLDS", "average_recall", "mspd", "mssd"]
 
@@ -157,7 +156,7 @@ def mspd(
     B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
     check_shape(K, "K", (B, 3, 3))
     sym_R, sym_t = _symmetries(R_gt, sym_R, sym_t)
-    uv_pred, ok_pred = _project(points @ R_pred.transpose(1, 2) + t_pred.unsqueeze(1), K)
+    uv_pred, ok_pred = project_points(points @ R_pred.transpose(1, 2) + t_pred.unsqueeze(1), K)
     R_s, t_s = _symmetric_gt_poses(R_gt, t_gt, sym_R, sym_t)
     KR = K.unsqueeze(1) @ R_s  # homogeneous pixels K (R_s x + t_s): one product per sample
     Kt = (K.unsqueeze(1) @ t_s.unsqueeze(-1))[..., 0]

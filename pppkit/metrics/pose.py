@@ -10,6 +10,7 @@ from scipy.spatial import cKDTree
 from torch import Tensor
 
 from pppkit._checks import check_pose_pair, check_shape
+from pppkit.geometry.points import project_points, transform_points
 
 __all__ = [
     "add",
@@ -26,11 +27,6 @@ __all__ = [
 _CHUNK_ELEMENTS = 1 << 24
 # On CPU a KD-tree (O(P log P)) beats the exact O(P^2) search from about this many points (measured, docs/metrics.md).
 KDTREE_MIN_POINTS = 256
-
-
-def _transform(R: Tensor, t: Tensor | None, points: Tensor) -> Tensor:
-    out = points @ R.transpose(-1, -2)
-    return out if t is None else out + t.unsqueeze(-2)
 
 
 def add(R_pred: Tensor, t_pred: Tensor, R_gt: Tensor, t_gt: Tensor, points: Tensor) -> Tensor:
@@ -54,8 +50,8 @@ def add(R_pred: Tensor, t_pred: Tensor, R_gt: Tensor, t_gt: Tensor, points: Tens
     """
     check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
     # Centre on the ground-truth translation first: smaller magnitudes, less rounding.
-    pred = _transform(R_pred, t_pred - t_gt, points)
-    return torch.linalg.vector_norm(pred - _transform(R_gt, None, points), dim=-1).mean(-1)
+    pred = transform_points(R_pred, t_pred - t_gt, points)
+    return torch.linalg.vector_norm(pred - transform_points(R_gt, None, points), dim=-1).mean(-1)
 
 
 def _nn_torch(query: Tensor, ref: Tensor, chunk_elements: int) -> Tensor:
@@ -126,8 +122,8 @@ def add_s(
     check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
     if method not in ("auto", "torch", "kdtree"):
         raise ValueError(f"method must be 'auto', 'torch' or 'kdtree', got {method!r}")
-    pred = _transform(R_pred, t_pred - t_gt, points)
-    gt = _transform(R_gt, None, points)
+    pred = transform_points(R_pred, t_pred - t_gt, points)
+    gt = transform_points(R_gt, None, points)
     if method == "auto":
         grad = torch.is_grad_enabled() and (pred.requires_grad or gt.requires_grad)
         method = (
@@ -285,18 +281,7 @@ def projection_error(R_pred: Tensor, t_pred: Tensor, R_gt: Tensor, t_gt: Tensor,
     """
     B = check_pose_pair(R_pred, t_pred, R_gt, t_gt, points)
     check_shape(K, "K", (B, 3, 3))
-    uv_pred, ok_pred = _project(_transform(R_pred, t_pred, points), K)
-    uv_gt, ok_gt = _project(_transform(R_gt, t_gt, points), K)
+    uv_pred, ok_pred = project_points(transform_points(R_pred, t_pred, points), K)
+    uv_gt, ok_gt = project_points(transform_points(R_gt, t_gt, points), K)
     dist = torch.linalg.vector_norm(uv_pred - uv_gt, dim=-1)
     return dist.masked_fill(~(ok_pred & ok_gt), math.inf).mean(-1)
-
-
-def _project(X: Tensor, K: Tensor) -> tuple[Tensor, Tensor]:
-    """Pixels of camera points X (B, ..., 3) with K (B, 3, 3), and whether z > 0."""
-    shape = X.shape
-    Xf = X.reshape(shape[0], -1, 3)
-    uvw = Xf @ K.transpose(-1, -2)
-    z = uvw[..., 2:]
-    ok = z[..., 0] > 0
-    uv = uvw[..., :2] / torch.where(ok.unsqueeze(-1), z, torch.ones_like(z))
-    return uv.reshape(*shape[:-1], 2), ok.reshape(shape[:-1])

@@ -1,8 +1,11 @@
-"""PPP-Net and its building blocks: ResNet encoder, input fusion, skip decoder, dense heads.
+"""Pose models: the interface every consumer relies on, PPP-Net and its building blocks.
 
-:class:`PPPNet` composes :class:`~pppkit.polar.PolarPriors` (first layer), :class:`PolarFusion` /
-:class:`PriorFusion`, one or two :class:`ResNetEncoder`, :class:`SkipDecoder`,
-:class:`GeometryHeads` and :class:`~pppkit.pnp.PatchPnP`; every block is usable on its own.
+:class:`PoseModel` / :class:`PoseOutput` are the pose-model interface that training, evaluation,
+export and the Predictor read. :class:`PPPNet` composes :class:`~pppkit.polar.PolarPriors`
+(first layer), one branch per encoder (an input block — :class:`PolarFusion`,
+:class:`PriorFusion`, :class:`MeanImage`, :class:`ConcatInputs` — and a :class:`ResNetEncoder`),
+a :class:`SkipDecoder`, :class:`GeometryHeads` and :class:`~pppkit.pnp.PatchPnP`; every block is
+usable on its own, and ``conf/model/*.yaml`` compose them with Hydra.
 """
 
 from pppkit.models.decoder import GeometryHeads, GeometryMaps, SkipDecoder
@@ -26,43 +29,38 @@ from pppkit.models.export import (
     output_names,
 )
 from pppkit.models.fusion import (
+    ConcatInputs,
     ConvBNReLU,
+    MeanImage,
     ModalityFusion,
     PolarFusion,
     PriorFusion,
     encode_aolp,
 )
-from pppkit.models.pppnet import (
-    FUSIONS,
-    MASK_ATTENTIONS,
-    VARIANTS,
-    PPPNet,
-    PPPNetOutput,
-    VariantSpec,
-    cpu_has_native_bf16,
-    scale_gradient,
-)
+from pppkit.models.interface import POSE_INPUT_KEYS, PoseModel, PoseOutput
+from pppkit.models.pppnet import MASK_ATTENTIONS, PPPNet, cpu_has_native_bf16, scale_gradient
 
 __all__ = [
-    "FUSIONS",
     "INPUT_NAMES",
     "MASK_ATTENTIONS",
     "ONNX_OPSET",
     "RESNET_LAYERS",
-    "VARIANTS",
+    "POSE_INPUT_KEYS",
     "BasicBlock",
+    "ConcatInputs",
     "ConvBNReLU",
     "GeometryHeads",
     "GeometryMaps",
+    "MeanImage",
     "ModalityFusion",
     "PPPNet",
-    "PPPNetOutput",
+    "PoseModel",
+    "PoseOutput",
     "PoseGraph",
     "PolarFusion",
     "PriorFusion",
     "ResNetEncoder",
     "SkipDecoder",
-    "VariantSpec",
     "adapt_input_conv",
     "cpu_has_native_bf16",
     "scale_gradient",

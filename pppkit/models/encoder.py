@@ -224,7 +224,7 @@ def load_pretrained_encoder(
     depth = next((d for d, layers in RESNET_LAYERS.items() if layers == blocks), None)
     if depth is not None and depth != encoder.depth:
         raise ValueError(
-            f"{source}: holds a ResNet-{depth}, the encoder is a ResNet-{encoder.depth} (set model.encoder_depth={depth})"
+            f"{source}: holds a ResNet-{depth}, the encoder is a ResNet-{encoder.depth} (set model_size.encoder_depth={depth})"
         )
     own = encoder.state_dict()
     weights = {k: v for k, v in state_dict.items() if not k.startswith("fc.")}

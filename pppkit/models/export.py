@@ -1,8 +1,9 @@
-"""Deployable graphs of PPP-Net, physical priors included: ``torch.export`` programs and ONNX files.
+"""Deployable graphs of any pose model, physical priors included: ``torch.export`` programs and ONNX files.
 
-:class:`PoseGraph` is the whole per-ROI pipeline as one module: the raw polarised ROI and its
-intrinsics in, the priors, both encoders, the decoder, Patch-PnP and the SITE / allocentric
-decoding inside, the dense maps and the egocentric pose out. :func:`export_program` traces it with
+:class:`PoseGraph` is the whole per-ROI pipeline of a :class:`~pppkit.models.PoseModel` as one
+module: the raw polarised ROI and its intrinsics in, the model (for PPP-Net: the priors, both
+encoders, the decoder, Patch-PnP) and the SITE / allocentric decoding inside, the dense maps and
+the egocentric pose out. :func:`export_program` traces it with
 ``torch.export`` and :func:`export_onnx` writes it with the dynamo ONNX exporter, both with a
 dynamic batch dimension. The graphs carry no value checks (a check that reads the data does not
 trace): :func:`export_program` and :func:`export_onnx` validate their example inputs eagerly,
@@ -20,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from pppkit.geometry import coordinate_map, roi_intrinsics
-from pppkit.models.pppnet import PPPNet
+from pppkit.models.interface import PoseModel
 
 __all__ = [
     "INPUT_NAMES",
@@ -40,35 +41,36 @@ INPUT_NAMES: tuple[str, ...] = ("quad", "eta", "coords2d", "extents", "K_roi", "
 ONNX_OPSET = 18
 
 
-def output_names(net: PPPNet) -> tuple[str, ...]:
-    """Outputs of :class:`PoseGraph` for ``net``, in order (``normals`` only where the variant predicts them)."""
-    maps = ("mask_logits", "normals", "nocs") if net.spec.normals else ("mask_logits", "nocs")
-    return (*maps, "rot6d", "R_allo", "site", "R", "t")
+def output_names(net: PoseModel) -> tuple[str, ...]:
+    """Outputs of :class:`PoseGraph` for ``net``, in order (``normals`` and the pose only where the model predicts them)."""
+    maps = ("mask_logits", "normals", "nocs") if net.predicts_normals else ("mask_logits", "nocs")
+    return (*maps, *(("rot6d", "R_allo", "site", "R", "t") if net.predicts_pose else ()))
 
 
 class PoseGraph(nn.Module):
-    """PPP-Net from one batch of ROIs to the egocentric pose, as one traceable module.
+    """A pose model from one batch of ROIs to the egocentric pose, as one traceable module.
 
-    ``forward`` runs :meth:`PPPNet.forward` (perspective priors from ``K_roi``) and
-    :meth:`PPPNet.decode_pose`, and returns a flat tuple (graph formats have no named tuples)
-    in the order of :func:`output_names`.
+    ``forward`` runs the model (:meth:`~pppkit.models.PoseModel.forward`) and
+    :meth:`~pppkit.models.PoseModel.decode_pose`, and returns a flat tuple (graph formats have
+    no named tuples) in the order of :func:`output_names`.
 
     Args:
-        net: a :class:`PPPNet` (put it in eval mode: batch norm then uses its running statistics).
+        net: a :class:`~pppkit.models.PoseModel` (put it in eval mode: batch norm then uses its
+            running statistics).
 
     Example:
-        >>> net = PPPNet(encoder_depth=18, decoder_width=16, in_size=32, out_size=8,
-        ...              patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4)).eval()
+        >>> from pppkit.apps.compose import compose_model
+        >>> net = compose_model("pppnet", ["model/size=tiny", "model_size.in_size=32", "model_size.out_size=8"]).eval()
         >>> graph = PoseGraph(net)
         >>> outs = graph(*example_inputs(net, batch=2).values())
         >>> dict(zip(output_names(net), (tuple(o.shape) for o in outs)))["t"]
         (2, 3)
     """
 
-    def __init__(self, net: PPPNet) -> None:
+    def __init__(self, net: PoseModel) -> None:
         super().__init__()
-        if not isinstance(net, PPPNet):
-            raise TypeError(f"net must be a PPPNet, got {type(net).__name__}")
+        if not isinstance(net, PoseModel):
+            raise TypeError(f"net must be a pppkit.models.PoseModel, got {type(net).__name__}")
         self.net = net
 
     def forward(
@@ -97,15 +99,17 @@ class PoseGraph(nn.Module):
         Returns:
             mask_logits :math:`(B, 1, s, s)`, normals :math:`(B, 3, s, s)` (if predicted), nocs
             :math:`(B, 3, s, s)`, rot6d :math:`(B, 6)`, R_allo :math:`(B, 3, 3)`, site :math:`(B, 3)`,
-            R :math:`(B, 3, 3)` and t :math:`(B, 3)` (egocentric, metres).
+            R :math:`(B, 3, 3)` and t :math:`(B, 3)` (egocentric, metres); the pose only with a learned PnP head.
         """
-        out = self.net(quad, eta, coords2d, extents, K_roi)
+        out = self.net({"quad": quad, "eta": eta, "coords2d": coords2d, "extents": extents, "K_roi": K_roi})
+        maps = (out.mask_logits, out.normals, out.nocs) if self.net.predicts_normals else (out.mask_logits, out.nocs)
+        if not self.net.predicts_pose:
+            return maps
         R, t = self.net.decode_pose(out, K, roi_center, roi_size)
-        maps = (out.mask_logits, out.normals, out.nocs) if out.normals is not None else (out.mask_logits, out.nocs)
         return (*maps, out.rot6d, out.R_allo, out.site, R, t)
 
 
-def example_inputs(net: PPPNet, batch: int = 1, seed: int = 0) -> dict[str, Tensor]:
+def example_inputs(net: PoseModel, batch: int = 1, seed: int = 0) -> dict[str, Tensor]:
     """Plausible inputs of :class:`PoseGraph` for ``net``: random ROIs of a 612×512 camera.
 
     Args:
@@ -136,7 +140,7 @@ def example_inputs(net: PPPNet, batch: int = 1, seed: int = 0) -> dict[str, Tens
     }
 
 
-def _prepare(net: PPPNet, inputs: Mapping[str, Tensor] | None) -> tuple[PoseGraph, tuple[Tensor, ...]]:
+def _prepare(net: PoseModel, inputs: Mapping[str, Tensor] | None) -> tuple[PoseGraph, tuple[Tensor, ...]]:
     """The graph module in eval mode and the ordered example inputs, validated by one eager call."""
     if inputs is None:
         inputs = example_inputs(net, batch=2)
@@ -154,7 +158,7 @@ def _prepare(net: PPPNet, inputs: Mapping[str, Tensor] | None) -> tuple[PoseGrap
     return graph, args
 
 
-def _contiguous_copy(net: PPPNet) -> PPPNet:
+def _contiguous_copy(net: PoseModel) -> PoseModel:
     clone = copy.deepcopy(net)
     clone.to(memory_format=torch.contiguous_format)
     return clone
@@ -165,7 +169,7 @@ def _dynamic_shapes() -> dict[str, dict[int, torch.export.Dim]]:
     return {name: {0: batch} for name in INPUT_NAMES}
 
 
-def export_program(net: PPPNet, inputs: Mapping[str, Tensor] | None = None) -> torch.export.ExportedProgram:
+def export_program(net: PoseModel, inputs: Mapping[str, Tensor] | None = None) -> torch.export.ExportedProgram:
     """``torch.export`` program of :class:`PoseGraph` with a dynamic batch dimension.
 
     Args:
@@ -182,7 +186,7 @@ def export_program(net: PPPNet, inputs: Mapping[str, Tensor] | None = None) -> t
 
 
 def export_onnx(
-    net: PPPNet, path: str | Path, inputs: Mapping[str, Tensor] | None = None, *, opset: int = ONNX_OPSET
+    net: PoseModel, path: str | Path, inputs: Mapping[str, Tensor] | None = None, *, opset: int = ONNX_OPSET
 ) -> Path:
     """Write :class:`PoseGraph` as an ONNX file (dynamo exporter) with a dynamic batch dimension.
 
@@ -238,7 +242,7 @@ def onnx_session(path: str | Path, threads: int = 1) -> Any:
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
-def max_abs_differences(net: PPPNet, outputs: Sequence[Any], inputs: Mapping[str, Tensor]) -> dict[str, float]:
+def max_abs_differences(net: PoseModel, outputs: Sequence[Any], inputs: Mapping[str, Tensor]) -> dict[str, float]:
     """Max abs difference of each graph output against eager PyTorch on the same inputs.
 
     Args:

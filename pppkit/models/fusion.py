@@ -1,4 +1,11 @@
-"""Input fusion of PPP-Net: small per-modality convolutions fused into an encoder's input."""
+"""Input blocks of PPP-Net: from the quadruplet and its priors to one encoder's input.
+
+Every input block has the same contract, so a model composes any of them with any encoder:
+``forward(quad, priors)`` maps the :math:`(B, 4, C, S, S)` quadruplet and its
+:class:`~pppkit.polar.PolarPriorsResult` (None when the model computes no priors) to a
+:math:`(B, out\\_channels, S, S)` map; ``out_channels`` says its width and ``needs_priors``
+whether it reads the priors.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +14,9 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor, nn
 
-__all__ = ["ConvBNReLU", "ModalityFusion", "PolarFusion", "PriorFusion", "encode_aolp"]
+from pppkit.polar import PolarPriorsResult
+
+__all__ = ["ConcatInputs", "ConvBNReLU", "MeanImage", "ModalityFusion", "PolarFusion", "PriorFusion", "encode_aolp"]
 
 
 class ConvBNReLU(nn.Sequential):
@@ -120,25 +129,29 @@ class PolarFusion(ModalityFusion):
         out_channels: channels of the fused map.
 
     Shape:
-        - quad: :math:`(B, 4, C, H, W)`; aolp, dolp: :math:`(B, C_p, H, W)`.
+        - quad: :math:`(B, 4, C, H, W)`; ``priors.aolp``, ``priors.dolp``: :math:`(B, C_p, H, W)`.
         - Output: :math:`(B, out\\_channels, H, W)`.
 
     Example:
-        >>> fuse = PolarFusion(3, branch_channels=4, out_channels=8)
-        >>> fuse(torch.rand(2, 4, 3, 16, 16), torch.rand(2, 1, 16, 16), torch.rand(2, 1, 16, 16)).shape
+        >>> from pppkit.polar import PolarPriors
+        >>> quad = torch.rand(2, 4, 3, 16, 16)
+        >>> PolarFusion(3, branch_channels=4, out_channels=8)(quad, PolarPriors()(quad, 1.5)).shape
         torch.Size([2, 8, 16, 16])
     """
+
+    needs_priors = True
 
     def __init__(
         self, image_channels: int = 3, polar_channels: int = 1, branch_channels: int = 16, out_channels: int = 16
     ) -> None:
         groups = [(image_channels, 4), (2 * polar_channels, 1), (polar_channels, 1)]
         super().__init__(groups, branch_channels, out_channels)
+        self.image_channels, self.polar_channels = image_channels, polar_channels
 
-    def forward(self, quad: Tensor, aolp: Tensor, dolp: Tensor) -> Tensor:  # type: ignore[override]
+    def forward(self, quad: Tensor, priors: PolarPriorsResult) -> Tensor:  # type: ignore[override]
         if quad.ndim != 5 or quad.shape[1] != 4:
             raise ValueError(f"quad must be (B, 4, C, H, W), got {tuple(quad.shape)}")
-        return super().forward([*quad.unbind(1), encode_aolp(aolp), dolp])
+        return super().forward([*quad.unbind(1), encode_aolp(priors.aolp), priors.dolp])
 
 
 class PriorFusion(ModalityFusion):
@@ -149,18 +162,78 @@ class PriorFusion(ModalityFusion):
         out_channels: channels of the fused map.
 
     Shape:
-        - normals: :math:`(B, 9, H, W)` = cat(N_d, N_s1, N_s2) (``PolarPriorsResult.normals``).
+        - quad: unused; ``priors.normals``: :math:`(B, 9, H, W)` = cat(N_d, N_s1, N_s2).
         - Output: :math:`(B, out\\_channels, H, W)`.
 
     Example:
-        >>> PriorFusion(4, 8)(torch.rand(2, 9, 16, 16)).shape
+        >>> from pppkit.polar import PolarPriors
+        >>> quad = torch.rand(2, 4, 3, 16, 16)
+        >>> PriorFusion(4, 8)(quad, PolarPriors()(quad, 1.5)).shape
         torch.Size([2, 8, 16, 16])
     """
+
+    needs_priors = True
 
     def __init__(self, branch_channels: int = 16, out_channels: int = 16) -> None:
         super().__init__([(3, 3)], branch_channels, out_channels)
 
-    def forward(self, normals: Tensor) -> Tensor:  # type: ignore[override]
+    def forward(self, quad: Tensor, priors: PolarPriorsResult) -> Tensor:  # type: ignore[override]
+        normals = priors.normals
         if normals.ndim != 4 or normals.shape[1] != 9:
-            raise ValueError(f"normals must be (B, 9, H, W), got {tuple(normals.shape)}")
+            raise ValueError(f"priors.normals must be (B, 9, H, W), got {tuple(normals.shape)}")
         return super().forward(list(normals.split(3, dim=1)))
+
+
+class MeanImage(nn.Module):
+    """The RGB baseline's input: the mean of the four polarised images (an unpolarised image), no priors.
+
+    Args:
+        image_channels: colour channels C.
+
+    Example:
+        >>> MeanImage()(torch.ones(2, 4, 3, 8, 8), None).shape
+        torch.Size([2, 3, 8, 8])
+    """
+
+    needs_priors = False
+
+    def __init__(self, image_channels: int = 3) -> None:
+        super().__init__()
+        self.image_channels = self.out_channels = image_channels
+
+    def forward(self, quad: Tensor, priors: PolarPriorsResult | None = None) -> Tensor:
+        if quad.ndim != 5 or quad.shape[1:3] != (4, self.image_channels):
+            raise ValueError(f"quad must be (B, 4, {self.image_channels}, H, W), got {tuple(quad.shape)}")
+        return quad.mean(dim=1)
+
+
+class ConcatInputs(nn.Module):
+    """Deep-SfP-style input: the four images, AOLP (sin 2φ, cos 2φ), DOLP and the prior normals stacked.
+
+    One encoder then sees every modality from its first convolution (the ``concat`` ablation).
+
+    Args:
+        image_channels: colour channels C of each polarised image.
+        polar_channels: channels of the AOLP/DOLP maps (1, or C for per-channel priors).
+        normals: also stack the nine prior normal channels.
+
+    Example:
+        >>> from pppkit.polar import PolarPriors
+        >>> quad = torch.rand(2, 4, 3, 8, 8)
+        >>> block = ConcatInputs()
+        >>> block(quad, PolarPriors()(quad, 1.5)).shape[1] == block.out_channels == 12 + 3 + 9
+        True
+    """
+
+    needs_priors = True
+
+    def __init__(self, image_channels: int = 3, polar_channels: int = 1, normals: bool = True) -> None:
+        super().__init__()
+        self.image_channels, self.polar_channels, self.normals = image_channels, polar_channels, bool(normals)
+        self.out_channels = 4 * image_channels + 3 * polar_channels + (9 if normals else 0)
+
+    def forward(self, quad: Tensor, priors: PolarPriorsResult) -> Tensor:
+        if quad.ndim != 5 or quad.shape[1:3] != (4, self.image_channels):
+            raise ValueError(f"quad must be (B, 4, {self.image_channels}, H, W), got {tuple(quad.shape)}")
+        parts = [quad.flatten(1, 2), encode_aolp(priors.aolp), priors.dolp]
+        return torch.cat([*parts, priors.normals] if self.normals else parts, dim=1)

@@ -10,6 +10,7 @@ from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 from torch import Tensor
 
 from pppkit._checks import check_batch, check_floating, check_shape
+from pppkit.geometry.points import project_points, transform_points
 from pppkit.pnp.result import PoseResult
 
 __all__ = ["dlt_pnp", "gauss_newton_refine", "reprojection_errors"]
@@ -18,10 +19,9 @@ _MIN_DLT_POINTS = 6
 
 
 def _project(R: Tensor, t: Tensor, points_3d: Tensor, K: Tensor) -> tuple[Tensor, Tensor]:
-    """Camera-frame points (B, N, 3) and their pixels (B, N, 2)."""
-    cam = points_3d @ R.transpose(1, 2) + t[:, None, :]
-    hom = cam @ K.transpose(1, 2)
-    return cam, hom[..., :2] / hom[..., 2:3]
+    """Camera-frame points (B, N, 3) and their pixels (B, N, 2) (behind the camera: divided by z = 1)."""
+    cam = transform_points(R, t, points_3d)
+    return cam, project_points(cam, K)[0]
 
 
 def reprojection_errors(R: Tensor, t: Tensor, points_3d: Tensor, points_2d: Tensor, K: Tensor) -> Tensor:

@@ -8,7 +8,7 @@
 """
 
 from pppkit.reporting.curves import plot_learning_curve, read_metric_series
-from pppkit.reporting.evaluation import EvalOutcome, EvalResult, evaluate, evaluate_net, move_batch
+from pppkit.reporting.evaluation import EvalOutcome, evaluate, evaluate_net, move_batch
 from pppkit.reporting.provenance import (
     check_known_objects,
     data_record,
@@ -18,6 +18,7 @@ from pppkit.reporting.provenance import (
     with_absolute_root,
 )
 from pppkit.reporting.report import METHOD_TITLES, build_report, evaluator_markdown, primary_score, write_report
+from pppkit.reporting.result import EvalResult
 
 __all__ = [
     "METHOD_TITLES",

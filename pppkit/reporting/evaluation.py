@@ -28,31 +28,9 @@ from pppkit.reporting.pictures import (
 )
 from pppkit.reporting.provenance import check_known_objects, describe_evaluation, describe_line
 from pppkit.reporting.report import evaluator_markdown, primary_score, write_report
+from pppkit.reporting.result import EvalResult
 
 __all__ = ["EvalOutcome", "EvalResult", "evaluate", "evaluate_net", "move_batch"]
-
-
-@dataclass
-class EvalResult:
-    """What :func:`evaluate` measured and wrote.
-
-    Attributes:
-        metrics: ``PoseEvaluator.to_json()`` (per object and mean, per solver).
-        timing_ms: stage → median milliseconds per ROI over the batches (``priors``, ``network``,
-            ``patch``, ``ransac``).
-        num_rois: number of evaluated ROIs.
-        files: name → path of what was written (BOP CSVs, pictures).
-        details_md: :func:`~pppkit.reporting.report.evaluator_markdown` (all figures, incl. MSSD / MSPD, 2D projection).
-        poses: solver → dict of stacked per-ROI arrays (``obj_id``, ``scene_id``, ``im_id``, ``R``, ``t``,
-            ``success``), in dataset order; what the BOP CSV holds, before dropping failures.
-    """
-
-    metrics: dict[str, Any]
-    timing_ms: dict[str, float]
-    num_rois: int
-    details_md: str = ""
-    files: dict[str, Path] = field(default_factory=dict)
-    poses: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
 
 def move_batch(batch: Mapping[str, Any], device: torch.device | str) -> dict[str, Any]:
@@ -77,13 +55,14 @@ def _sheet_row(batch: Mapping[str, Tensor], pred: RoiPrediction, i: int) -> list
     S = batch["quad"].shape[-1]
     intensity = batch["quad"][i].mean(0)
     blank = np.zeros((S, S, 3), dtype=np.uint8)
-    if pred.priors is not None:
-        dolp = pred.priors.dolp[i].mean(0).clamp(0, 1).cpu().numpy()
-        aolp = (pred.priors.aolp[i].mean(0) / math.pi).clamp(0, 1).cpu().numpy()
+    priors = pred.output.priors
+    if priors is not None:
+        dolp = priors.dolp[i].mean(0).clamp(0, 1).cpu().numpy()
+        aolp = (priors.aolp[i].mean(0) / math.pi).clamp(0, 1).cpu().numpy()
         dolp_rgb = (matplotlib.colormaps["viridis"](dolp)[..., :3] * 255).astype(np.uint8)
         aolp_rgb = (matplotlib.colormaps["hsv"](aolp)[..., :3] * 255).astype(np.uint8)
-        n_d = normals_to_rgb(pred.priors.normals_diffuse[i])
-        n_s1 = normals_to_rgb(pred.priors.normals_specular1[i])
+        n_d = normals_to_rgb(priors.normals_diffuse[i])
+        n_s1 = normals_to_rgb(priors.normals_specular1[i])
     else:
         dolp_rgb = aolp_rgb = n_d = n_s1 = blank
     mask_pred = (torch.sigmoid(pred.output.mask_logits[i]) > 0.5).float()
@@ -264,7 +243,7 @@ def evaluate(
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        shared_ms = timing.get("priors", 0.0) + timing.get("network", 0.0)
+        shared_ms = timing.get("network", 0.0)
         for method, p in poses.items():
             result.files[f"bop_{method}"] = _write_bop(out / bop_names[method], p, shared_ms + timing.get(method, 0.0))
         result.files.update(pictures.save(out, primary))

@@ -12,6 +12,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from pppkit.geometry import project_points, transform_points
+
 __all__ = [
     "save_figure",
     "SHEET_COLOUR_BARS",
@@ -73,11 +75,8 @@ def project_box(R: Tensor, t: Tensor, extents: Tensor, K: Tensor) -> Tensor:
         >>> uv[0, 7]
         tensor([59.0909, 59.0909])
     """
-    X = box_corners(extents) @ R.transpose(-1, -2) + t[:, None, :]
-    x = X @ K.transpose(-1, -2)
-    z = x[..., 2:3]
-    uv = x[..., :2] / z
-    return torch.where(z > 1e-9, uv, torch.full_like(uv, float("nan")))
+    uv, in_front = project_points(transform_points(R, t, box_corners(extents)), K, eps=1e-9)
+    return torch.where(in_front[..., None], uv, torch.full_like(uv, float("nan")))
 
 
 def _draw_box(image: np.ndarray, uv: np.ndarray, colour: tuple[int, int, int], thickness: int) -> None:

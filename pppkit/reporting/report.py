@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from pppkit.metrics import PoseEvaluator
-    from pppkit.reporting.evaluation import EvalResult
+    from pppkit.reporting.result import EvalResult
 
 __all__ = [
     "METHOD_TITLES",
@@ -24,7 +24,7 @@ __all__ = [
 ]
 
 METHOD_TITLES = {"patch": "Patch-PnP", "ransac": "RANSAC-PnP"}
-STAGE_TITLES = {"priors": "priors", "network": "network", "patch": "Patch-PnP", "ransac": "RANSAC-PnP"}
+STAGE_TITLES = {"network": "network", "patch": "Patch-PnP", "ransac": "RANSAC-PnP"}
 THRESHOLDS = (0.02, 0.05, 0.1)
 
 
@@ -112,7 +112,7 @@ def _masks_table(masks: Mapping[str, Any]) -> str:
 
 def _timing_table(timing: Mapping[str, float]) -> str:
     stages = [s for s in STAGE_TITLES if s in timing]
-    network = timing.get("priors", 0.0) + timing.get("network", 0.0)
+    network = timing.get("network", 0.0)
     header = [STAGE_TITLES[s] for s in stages] + [
         f"total with {METHOD_TITLES[m]}" for m in ("patch", "ransac") if m in timing
     ]

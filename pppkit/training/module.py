@@ -1,4 +1,4 @@
-"""LightningModule of PPP-Net: the paper's loss, a configurable optimizer and schedule, validation with both solvers."""
+"""LightningModule of any pose model: the paper's loss, a configurable optimizer and schedule, validation with both solvers."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pppkit.config import plain, with_defaults
 from pppkit.inference.rois import METHODS, predict_rois
 from pppkit.losses import GeometryLoss, PoseLoss
 from pppkit.metrics import PoseEvaluator
-from pppkit.models import PPPNet
+from pppkit.models import PoseModel, PoseOutput
 from pppkit.training.schedules import build_optimizer, build_scheduler
 from pppkit.training.teacher import teacher_fraction, teacher_maps, teacher_samples
 
@@ -40,42 +40,53 @@ def flatten_metrics(result: Mapping[str, Any], prefix: str = "") -> dict[str, fl
 
 
 class PPPLitModule(L.LightningModule):
-    """PPP-Net trained end to end with the paper's loss (pose + geometry) and evaluated with both solvers.
+    """A pose model trained end to end with the paper's loss (pose + geometry), validated with both solvers.
 
-    All constructor arguments are plain dicts/lists (saved as hyperparameters, so a checkpoint is
-    self-describing and loads with ``torch.load(weights_only=True)``).
+    The model comes built (Hydra instantiates ``cfg.model``); every other argument is plain data,
+    saved as hyperparameters beside the composed ``model_config``, so a checkpoint is
+    self-describing, rebuilds its model (:func:`~pppkit.inference.net_from_checkpoint`) and loads
+    with ``torch.load(weights_only=True)``.
 
     Args:
-        model: keyword arguments of :class:`pppkit.models.PPPNet` (``variant``, ``fusion``,
-            ``encoder_depth``, ``decoder_width``, ``in_size``, ``out_size``, ...).
+        model: a :class:`~pppkit.models.PoseModel` (PPP-Net or a user's own).
+        model_config: the config ``model`` was instantiated from (``_target_`` + arguments), stored
+            in the checkpoint; None for a model built in Python (then tools that read the
+            checkpoint must be given the model).
         objects: per-object facts the Predictor needs at inference, a list of dicts with
             ``obj_id``, ``name``, ``eta``, ``extents`` (3 floats, metres), ``diameter``, ``symmetric``.
+        roi: the ROI geometry the model was trained with (:class:`~pppkit.geometry.RoiConfig`
+            fields; the DataModule's), stored so that evaluation and the Predictor cut the same ROIs.
         optim: optimizer config, ``_target_`` + keyword arguments (``conf/optim``; default the
             paper's Adam, lr 1e-4).
         scheduler: learning-rate schedule config, ``_target_`` + keyword arguments + ``interval``
             (``conf/scheduler``; default the paper's StepLR, halved every 50 epochs); factories
             with a ``total_steps`` argument get the fit's optimisation steps.
-        loss: ``{"pose": PoseLoss kwargs, "geometry": GeometryLoss kwargs}``.
-        pnp: ``primary`` solver, ``methods`` evaluated and ``ransac`` kwargs of ``dense_ransac_pnp``.
+        loss: ``{"pose": PoseLoss kwargs, "geometry": GeometryLoss kwargs}``; the pose loss
+            applies to models with a learned PnP head, the normals term to models with normals.
+        pnp: ``primary`` solver, ``methods`` evaluated and ``ransac`` kwargs of ``dense_ransac_pnp``;
+            ``"patch"`` needs a learned PnP head.
         teacher: Patch-PnP teacher curriculum, ``{"steps": N}``: during the first N optimisation
-            steps a share ``1 − step / N`` of the samples shows Patch-PnP the ground-truth NOCS
-            and normals inside the mask (:mod:`pppkit.training.teacher`); 0 (default, the paper) = off.
-        lr_factors: learning-rate factor per part of the network, ``{child of PPPNet: factor}``
-            (``pnp``, ``decoder``, ``heads``, ``encoders``, ``fusions``): each named part is its own
-            optimizer parameter group at ``factor × lr``, scheduled like the rest. Patch-PnP learns
-            best at a lower rate than the convolutional trunk (``{"pnp": 0.25}`` in the CPU demo).
+            steps a share ``1 − step / N`` of the samples shows the model's head the ground-truth
+            NOCS and normals inside the mask (:mod:`pppkit.training.teacher`); 0 (default, the
+            paper) = off.
+        lr_factors: learning-rate factor per child module of the model, ``{name: factor}`` (for
+            PPP-Net ``pnp``, ``decoder``, ``heads``, ``encoders``, ``fusions``): each named part is
+            its own optimizer parameter group at ``factor × lr``, scheduled like the rest. Patch-PnP
+            learns best at a lower rate than the convolutional trunk (``{"pnp": 0.25}`` in the CPU demo).
         data: what the model is trained on, ``{"config": data config, "fingerprint": dataset
             fingerprint or None}`` (:func:`pppkit.reporting.provenance.data_record`); ``pppkit-eval``
             evaluates on it by default. None: not recorded.
 
     Logged: ``train/loss`` and every loss term ``train/<term>``; at validation ``val/loss``,
-    ``val/<method>/...`` (ADD(-S) recall at 0.02/0.05/0.1 d, errors) and ``val/normals/...``.
+    ``val/<method>/...`` (ADD(-S) recall at 0.02/0.05/0.1 d, errors), ``val/normals/...`` and ``val/mask/...``.
     """
 
     def __init__(
         self,
-        model: Mapping[str, Any] | None = None,
+        model: PoseModel,
+        model_config: Mapping[str, Any] | None = None,
         objects: Sequence[Mapping[str, Any]] | None = None,
+        roi: Mapping[str, Any] | None = None,
         optim: Mapping[str, Any] | None = None,
         scheduler: Mapping[str, Any] | None = None,
         loss: Mapping[str, Any] | None = None,
@@ -85,10 +96,16 @@ class PPPLitModule(L.LightningModule):
         lr_factors: Mapping[str, float] | None = None,
     ) -> None:
         super().__init__()
+        if not isinstance(model, PoseModel):
+            raise TypeError(
+                f"model must be a pppkit.models.PoseModel (subclass it: docs/models.md, 'Bring your own model'), "
+                f"got {type(model).__name__}"
+            )
         hp = plain(
             {
-                "model": dict(model or {}),
+                "model": None if model_config is None else dict(model_config),
                 "objects": list(objects or []),
+                "roi": None if roi is None else dict(roi),
                 "optim": with_defaults(optim, PAPER_OPTIMIZER),
                 "scheduler": with_defaults(scheduler, PAPER_SCHEDULER),
                 "loss": {"pose": {}, "geometry": {}, **dict(loss or {})},
@@ -100,38 +117,57 @@ class PPPLitModule(L.LightningModule):
         )
         if hp["pnp"]["primary"] not in hp["pnp"]["methods"]:
             raise ValueError(f"pnp.primary {hp['pnp']['primary']!r} is not in pnp.methods {hp['pnp']['methods']}")
+        if "patch" in hp["pnp"]["methods"] and not model.predicts_pose:
+            raise ValueError(
+                f"{type(model).__name__} has no learned PnP head, so pnp.methods cannot hold 'patch': use pnp=ransac"
+            )
         self.save_hyperparameters(hp)
-        self.net = PPPNet(**hp["model"])
+        self.net = model
         self.pose_loss = PoseLoss(**hp["loss"]["pose"])
         self.geometry_loss = GeometryLoss(**hp["loss"]["geometry"])
         names = {int(o["obj_id"]): str(o["name"]) for o in hp["objects"]}
         self.val_metrics = PoseEvaluator(methods=tuple(hp["pnp"]["methods"]), object_names=names or None)
 
     # ------------------------------------------------------------------ forward / loss
-    def forward(self, batch: Mapping[str, Tensor], pnp_maps: Any = None) -> Any:
-        """PPP-Net on a batch; ``pnp_maps`` as in :meth:`pppkit.models.PPPNet.forward`."""
-        return self.net(
-            batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"], pnp_maps=pnp_maps
-        )
+    def forward(self, batch: Mapping[str, Tensor], teacher: Tensor | None = None) -> PoseOutput:
+        """The model on a batch; ``teacher`` (B,) bool: samples whose head sees the ground-truth maps.
 
-    def compute_loss(self, out: Any, batch: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
-        """Paper loss: L_R (symmetry-aware point matching) + L_center + L_z + L_mask + L_normals + L_xyz."""
-        pose_total, pose_terms = self.pose_loss(
-            out.R_allo, batch["R_allo"], out.site, batch["site"], batch["points"], batch["extents"], batch.get("sym_R")
-        )
-        geo_total, geo_terms = self.geometry_loss(
+        The dense outputs stay the predicted ones either way (:func:`~pppkit.training.teacher_maps`).
+        """
+        if teacher is None:
+            return self.net(batch)
+        self.net.check_inputs(batch)
+        maps = self.net.maps(batch)
+        pose = self.net.head(teacher_maps(maps, batch, teacher), batch)
+        return maps._replace(rot6d=pose.rot6d, R_allo=pose.R_allo, site=pose.site)
+
+    def compute_loss(self, out: PoseOutput, batch: Mapping[str, Tensor]) -> tuple[Tensor, dict[str, Tensor]]:
+        """Paper loss: L_R (symmetry-aware point matching) + L_center + L_z + L_mask + L_normals + L_xyz.
+
+        The pose terms apply where the model has a learned PnP head, the normals term where it predicts normals.
+        """
+        total, terms = self.geometry_loss(
             out.mask_logits, out.nocs, out.normals, batch["mask"], batch["nocs"], batch["normals"]
         )
-        terms = {**pose_terms, **geo_terms}
-        return pose_total + geo_total, terms
+        if out.R_allo is not None:
+            pose_total, pose_terms = self.pose_loss(
+                out.R_allo,
+                batch["R_allo"],
+                out.site,
+                batch["site"],
+                batch["points"],
+                batch["extents"],
+                batch.get("sym_R"),
+            )
+            total, terms = total + pose_total, {**pose_terms, **terms}
+        return total, terms
 
     def training_step(self, batch: Mapping[str, Tensor], batch_idx: int) -> Tensor:
         fraction = teacher_fraction(self.global_step, int(self.hparams["teacher"]["steps"]))
-        pnp_maps = None
-        if fraction > 0.0:
+        use = None
+        if fraction > 0.0 and self.net.predicts_pose:
             use = teacher_samples(batch["quad"].shape[0], fraction, seed=self.global_step)
-            pnp_maps = lambda maps: teacher_maps(maps, batch, use)  # noqa: E731
-        out = self(batch, pnp_maps)
+        out = self(batch, use)
         total, terms = self.compute_loss(out, batch)
         B = batch["quad"].shape[0]
         self.log("train/loss", total, prog_bar=True, batch_size=B)
@@ -180,7 +216,9 @@ class PPPLitModule(L.LightningModule):
         children = dict(self.net.named_children())
         unknown = sorted(set(factors) - set(children))
         if unknown:
-            raise ValueError(f"lr_factors names {unknown}, not parts of PPPNet; its parts are {sorted(children)}")
+            raise ValueError(
+                f"lr_factors names {unknown}, not parts of {type(self.net).__name__}; its parts are {sorted(children)}"
+            )
         lr = float(self.hparams["optim"]["lr"])
         groups = [{"params": list(children[name].parameters()), "lr": lr * float(f)} for name, f in factors.items()]
         rest = [p for name, child in children.items() if name not in factors for p in child.parameters()]

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 import torch
 from torch import Tensor
 
-from pppkit.models.decoder import GeometryMaps
+from pppkit.models.interface import PoseOutput
 
 __all__ = ["teacher_fraction", "teacher_maps", "teacher_samples"]
 
@@ -48,22 +48,22 @@ def teacher_samples(batch_size: int, fraction: float, seed: int) -> Tensor:
     return torch.rand(batch_size, generator=generator) < fraction
 
 
-def teacher_maps(maps: GeometryMaps, batch: Mapping[str, Tensor], use: Tensor) -> GeometryMaps:
+def teacher_maps(maps: PoseOutput, batch: Mapping[str, Tensor], use: Tensor) -> PoseOutput:
     """Predicted maps with the ground-truth NOCS and normals inside the ground-truth mask of the samples ``use``.
 
     Outside the mask (and for the other samples) the predicted values stay, so Patch-PnP's
     background input looks as it will at test time. The mask logits stay predicted.
 
     Args:
-        maps: predicted :class:`~pppkit.models.GeometryMaps` (B, ·, s, s).
+        maps: the model's predicted :class:`~pppkit.models.PoseOutput` (maps (B, ·, s, s)).
         batch: holds ``mask`` (B, 1, s, s), ``nocs`` and ``normals`` (B, 3, s, s), ground truth.
         use: (B,) bool, the samples that get ground truth.
 
     Returns:
-        :class:`~pppkit.models.GeometryMaps` (a new tuple; ``maps`` is not modified).
+        :class:`~pppkit.models.PoseOutput` (a new tuple; ``maps`` is not modified).
 
     Example:
-        >>> maps = GeometryMaps(torch.zeros(2, 1, 2, 2), torch.zeros(2, 3, 2, 2), torch.zeros(2, 3, 2, 2))
+        >>> maps = PoseOutput(torch.zeros(2, 1, 2, 2), torch.zeros(2, 3, 2, 2), normals=torch.zeros(2, 3, 2, 2))
         >>> gt = {"mask": torch.ones(2, 1, 2, 2), "nocs": torch.ones(2, 3, 2, 2), "normals": torch.ones(2, 3, 2, 2)}
         >>> teacher_maps(maps, gt, torch.tensor([True, False])).nocs[:, 0, 0, 0].tolist()
         [1.0, 0.0]
@@ -76,4 +76,4 @@ def teacher_maps(maps: GeometryMaps, batch: Mapping[str, Tensor], use: Tensor) -
     normals = (
         None if maps.normals is None else torch.where(where, batch["normals"].to(maps.normals.dtype), maps.normals)
     )
-    return GeometryMaps(maps.mask_logits, normals, nocs)
+    return maps._replace(nocs=nocs, normals=normals)

@@ -21,7 +21,7 @@ def _run(entry: str, args: list[str], cwd) -> str:
         (
             "train",
             ["experiment=ablation_rgb", "model/size=cpu"],
-            ["variant: rgb", "encoder_depth: 18", "in_size: 128", "max_epochs: 200"],
+            ["_target_: pppkit.models.MeanImage", "encoder_depth: 18", "in_size: 128", "max_epochs: 200"],
         ),
         (
             "train",
@@ -44,6 +44,8 @@ def test_entry_points_compose_from_any_directory(entry, args, expected, tmp_path
 
 def test_user_config_dir_on_the_search_path(tmp_path):
     (tmp_path / "conf" / "model").mkdir(parents=True)
-    (tmp_path / "conf" / "model" / "wide.yaml").write_text("defaults:\n  - pppnet\n  - _self_\ndecoder_width: 384\n")
+    (tmp_path / "conf" / "model" / "wide.yaml").write_text(
+        "defaults:\n  - pppnet\n  - _self_\ndecoder:\n  width: 384\n"
+    )
     out = _run("train", ["model=wide", f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "--cfg", "job"], tmp_path)
-    assert "decoder_width: 384" in out and "variant: full" in out and "encoder_depth: 34" in out
+    assert "width: 384" in out and "_target_: pppkit.models.PriorFusion" in out and "encoder_depth: 34" in out

@@ -56,7 +56,7 @@ def test_train_then_eval_writes_every_file(trained):
     assert report["info"]["num_rois"] == _test_frames(root)  # every test frame of the 8, none of the val ones
     for m in ("patch", "ransac"):
         assert set(report["summary"][m]) >= {"add_s@0.02d", "add_s@0.05d", "add_s@0.1d", "re_median", "te_median"}
-    assert set(report["timing_ms_per_roi"]) == {"priors", "network", "patch", "ransac"}
+    assert set(report["timing_ms_per_roi"]) == {"network", "patch", "ransac"}
     md = ev.files["report_md"].read_text()
     assert "Patch-PnP 0.1d" in md and "RANSAC-PnP 0.1d" in md and "Normal errors" in md
     # the BOP CSV holds exactly the successful estimates, t converted back to metres
@@ -111,7 +111,7 @@ def test_predictor_gives_the_poses_of_eval(trained):
     cfg = compose("eval", [*data, f"ckpt={out.best_ckpt}", "data.batch_size=1", "eval.overlays=0", "eval.sheet=0"])
     ev = run_eval(cfg, root / "eval_batch1")
     predictor = Predictor(out.best_ckpt)
-    dm = build_datamodule(cfg.data, 64, 16, 0)
+    dm = build_datamodule(cfg.data, 0)
     dm.setup("test")
     ds = dm.datasets["test"]
     poses = ev.result.poses

@@ -178,8 +178,7 @@ def test_bop_detections_errors_and_datamodule(small_dataset, tmp_path):
     save_bop_detections(path, dets)
     dm = PolarDataModule(
         str(small_dataset),
-        in_size=32,
-        out_size=8,
+        roi={"in_size": 32, "out_size": 8},
         num_workers=0,
         test_bbox="pred",
         test_detections=str(path),

@@ -93,7 +93,7 @@ def test_frame_cache_contract():
 
 
 def test_datamodule_shares_one_budget_between_train_and_val(small_dataset):
-    dm = PolarDataModule(str(small_dataset), in_size=32, out_size=8, num_workers=0, cache_bytes=2**30)
+    dm = PolarDataModule(str(small_dataset), roi={"in_size": 32, "out_size": 8}, num_workers=0, cache_bytes=2**30)
     dm.setup("fit")
     assert dm.datasets["train"].cache is dm.datasets["val"].cache is dm.cache
     dm.setup("test")

@@ -93,7 +93,7 @@ def _check_targets_decode(batch, s):
 
 
 def test_datamodule_on_disk_shapes_and_targets(small_dataset):
-    dm = PolarDataModule(str(small_dataset), in_size=32, out_size=8, batch_size=3, num_workers=0, seed=1)
+    dm = PolarDataModule(str(small_dataset), roi={"in_size": 32, "out_size": 8}, batch_size=3, num_workers=0, seed=1)
     dm.setup("fit")
     batch = next(iter(dm.train_dataloader()))
     _check_batch(batch, 3, 32, 8, 1)  # only the bottle is symmetric: no padding
@@ -156,8 +156,7 @@ def test_simulated_dataset_and_determinism():
 def test_datamodule_simulated_deterministic_with_workers():
     kw = {
         "objects": ["knife"],
-        "in_size": 32,
-        "out_size": 8,
+        "roi": {"in_size": 32, "out_size": 8},
         "batch_size": 2,
         "num_workers": 2,
         "seed": 3,
@@ -215,8 +214,7 @@ def _epoch_batches(dm, epochs):
 def test_resumed_epoch_repeats_order_and_augmentation_exactly(workers):
     kw = dict(
         objects=["cup"],
-        in_size=32,
-        out_size=8,
+        roi={"in_size": 32, "out_size": 8},
         batch_size=2,
         num_workers=workers,
         seed=4,

@@ -283,7 +283,7 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
     for im_id in (test_id, train_id, val_id):
         data[str(im_id)][0]["visib_fract"] = 0.05  # below BOP's visib_gt_min
     path.write_text(json.dumps(data))
-    dm = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0)
+    dm = PolarDataModule(root, ["cup"], roi={"in_size": 32, "out_size": 8}, num_workers=0)
     with pytest.warns(UserWarning, match="visib_fract < 0.1"):
         dm.setup("test")
     test_ids = [f["im_id"] for f in dm.datasets["test"].frames]
@@ -292,6 +292,8 @@ def test_datamodule_evaluates_the_instances_bop_evaluates(small_dataset, tmp_pat
         dm.setup("fit")  # training keeps every instance
     assert train_id in [f["im_id"] for f in dm.datasets["train"].frames]
     assert val_id not in [f["im_id"] for f in dm.datasets["val"].frames]
-    everything = PolarDataModule(root, ["cup"], in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
+    everything = PolarDataModule(
+        root, ["cup"], roi={"in_size": 32, "out_size": 8}, num_workers=0, test_min_visib_fract=0.0
+    )
     everything.setup("test")
     assert len(everything.datasets["test"]) == len(split["test"]["cup"])

@@ -24,25 +24,34 @@ def _defaults(fn) -> dict:
     return {f.name: params[f.name].default for f in fields(RoiConfig) if f.name in params}
 
 
-@pytest.mark.parametrize("fn", [PolarPoseDataset, SimulatedPolarDataset, PolarDataModule])
+@pytest.mark.parametrize("fn", [PolarPoseDataset, SimulatedPolarDataset])
 def test_signature_defaults_are_the_config_defaults(fn):
     want = asdict(RoiConfig())
     got = {k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in _defaults(fn).items()}
     assert got == {k: want[k] for k in got} and len(got) == len(want)
 
 
-def test_predictor_padding_default_is_the_config_default():
-    assert inspect.signature(Predictor).parameters["padding"].default == RoiConfig().padding
+def test_the_datamodule_and_the_predictor_take_one_roi_node():
+    assert PolarDataModule(None, ["can"]).roi == RoiConfig()
+    assert PolarDataModule(None, ["can"], roi={"in_size": 32, "out_size": 8, "padding": 1.25}).roi == RoiConfig(
+        32, 8, 1.25
+    )
+    assert inspect.signature(Predictor).parameters["roi"].default is None  # None: the checkpoint's ROI
+    with pytest.raises(ValueError, match=r"roi: unknown keys \['pad'\]"):
+        RoiConfig.from_any({"pad": 1.2})
 
 
 @pytest.mark.parametrize("name", ["layout.yaml", "online.yaml", "simulated.yaml"])
 def test_yaml_defaults_are_the_config_defaults(name):
-    cfg = yaml.safe_load((CONF / name).read_text())
+    roi = yaml.safe_load((CONF / name).read_text()).get("roi")
+    if name == "online.yaml":  # it inherits simulated.yaml's node
+        assert roi is None
+        return
     want = asdict(RoiConfig())
+    assert set(roi) == set(want), name  # one node holds every field
     for key in ("padding", "zoom_scale", "zoom_shift", "bbox_jitter"):
-        if key in cfg:
-            got = tuple(cfg[key]) if isinstance(cfg[key], list) else cfg[key]
-            assert got == want[key], (name, key)
+        got = tuple(roi[key]) if isinstance(roi[key], list) else roi[key]
+        assert got == want[key], (name, key)
 
 
 def test_square_and_window_match_make_sample():

@@ -75,7 +75,9 @@ def _ids(ds):
 
 
 def test_datamodule_validates_on_training_frames_never_on_test(small_dataset, tmp_path):
-    dm = PolarDataModule(str(small_dataset), in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
+    dm = PolarDataModule(
+        str(small_dataset), roi={"in_size": 32, "out_size": 8}, num_workers=0, test_min_visib_fract=0.0
+    )
     dm.setup(None)
     train, val, test = (_ids(dm.datasets[k]) for k in ("train", "val", "test"))
     assert val and not val & test and not val & train
@@ -91,7 +93,7 @@ def test_datamodule_validates_on_training_frames_never_on_test(small_dataset, tm
     (root / "split.json").write_text(json.dumps(data))
     with pytest.raises(ValueError, match="no 'val' split"):
         PolarPoseDataset(root, "val", in_size=32, out_size=8)
-    real = PolarDataModule(str(root), in_size=32, out_size=8, num_workers=0, test_min_visib_fract=0.0)
+    real = PolarDataModule(str(root), roi={"in_size": 32, "out_size": 8}, num_workers=0, test_min_visib_fract=0.0)
     real.setup(None)
     train, val, test = (_ids(real.datasets[k]) for k in ("train", "val", "test"))
     assert (
@@ -104,7 +106,7 @@ def test_datamodule_validates_on_training_frames_never_on_test(small_dataset, tm
 
 def test_validating_on_the_test_split_warns_loudly(small_dataset):
     with pytest.warns(UserWarning, match="TEST split"):
-        dm = PolarDataModule(str(small_dataset), in_size=32, out_size=8, num_workers=0, val_split="test")
+        dm = PolarDataModule(str(small_dataset), roi={"in_size": 32, "out_size": 8}, num_workers=0, val_split="test")
     dm.setup("validate")
     assert _ids(dm.datasets["val"]) <= _ids(PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8))
     with pytest.raises(ValueError, match="val_split"):

@@ -42,8 +42,7 @@ def _module(root, **kwargs) -> PolarDataModule:
     return PolarDataModule(
         str(root),
         ["can", "fork"],
-        in_size=32,
-        out_size=8,
+        roi={"in_size": 32, "out_size": 8},
         batch_size=2,
         num_workers=0,
         num_points=50,
@@ -63,7 +62,7 @@ def test_every_split_gets_the_override(dataset):
 def test_through_the_data_config(dataset):
     with initialize_config_module("pppkit.conf", version_base="1.3"):
         cfg = compose("train", [f"data.root={dataset}", "data.objects=[can]", "data.etas=1.5", "data.num_workers=0"])
-    dm = build_datamodule(cfg.data, 32, 8, 0)
+    dm = build_datamodule(cfg.data, 0)
     assert {float(o["eta"]) for o in object_info(dm)} == {1.5}
     assert {float(e) for e in next(iter(dm.test_dataloader()))["eta"]} == {1.5}
 

@@ -69,8 +69,8 @@ def test_runs_finish_and_the_study_files_are_written(study):
         # the run trained what pppkit-train composes from its recorded overrides
         assert f"data.objects=[{row['object']}]" in record["train_overrides"]
         assert record["launcher"] == "joblib"
-    assert "variant: rgb" in (folder / "runs" / "can-rgb-s0" / "config.yaml").read_text()
-    assert "variant: full" in (folder / "runs" / "can-full-s0" / "config.yaml").read_text()
+    assert "_target_: pppkit.models.MeanImage" in (folder / "runs" / "can-rgb-s0" / "config.yaml").read_text()
+    assert "_target_: pppkit.models.PriorFusion" in (folder / "runs" / "can-full-s0" / "config.yaml").read_text()
 
 
 def test_the_killed_run_resumed_from_its_last_checkpoint(study):

@@ -7,9 +7,10 @@ import pytest
 import torch
 from lit_support import compose
 
+from pppkit.config import instantiate_config, plain
 from pppkit.inference.checkpoint import CheckpointError, load_checkpoint
 from pppkit.inference.predictor import Predictor
-from pppkit.training.module import PPPLitModule, plain
+from pppkit.training.module import PPPLitModule
 
 K = np.array([[40.0, 0.0, 31.5], [0.0, 40.0, 23.5], [0.0, 0.0, 1.0]])
 
@@ -21,7 +22,7 @@ def checkpoint(tmp_path_factory):
     objects = [
         {"obj_id": 1, "name": "box", "eta": 1.5, "extents": [0.1, 0.07, 0.05], "diameter": 0.13, "symmetric": False}
     ]
-    module = PPPLitModule(model=plain(cfg.model), objects=objects)
+    module = PPPLitModule(model=instantiate_config(cfg.model), model_config=plain(cfg.model), objects=objects)
     path = tmp_path_factory.mktemp("ckpt") / "model.ckpt"
     torch.save({"state_dict": module.state_dict(), "hyper_parameters": dict(module.hparams), "global_step": 0}, path)
     return path

@@ -69,8 +69,7 @@ def test_ddp_spawn_forwards_the_epoch_to_the_epoch_sampler_on_resume(tmp_path):
         return PolarDataModule(
             None,
             ["can"],
-            in_size=32,
-            out_size=8,
+            roi={"in_size": 32, "out_size": 8},
             batch_size=1,
             num_workers=0,
             seed=5,

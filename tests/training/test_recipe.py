@@ -8,10 +8,11 @@ import lightning as L
 import pytest
 import torch
 from lit_support import TINY, BoxDataModule, compose
-from omegaconf import OmegaConf
 
+from pppkit.apps.compose import compose_model
 from pppkit.apps.train import run_train
 from pppkit.inference.checkpoint import load_checkpoint
+from pppkit.models import PPPNet
 from pppkit.training.module import PPPLitModule
 from pppkit.training.schedules import build_optimizer, build_scheduler, cosine_factor, warmup_cosine
 from pppkit.training.trainer import make_trainer
@@ -107,9 +108,7 @@ def test_cosine_schedule_is_stepped_per_optimisation_step_over_the_whole_fit(tmp
 
 
 def test_module_defaults_do_not_leak_into_another_optimizer():
-    module = PPPLitModule(
-        model=OmegaConf.to_container(compose("train", TINY).model), optim={"_target_": "torch.optim.SGD", "lr": 0.1}
-    )
+    module = PPPLitModule(model=_tiny_net(), optim={"_target_": "torch.optim.SGD", "lr": 0.1})
     assert module.hparams["optim"] == {"_target_": "torch.optim.SGD", "lr": 0.1}
     assert module.hparams["scheduler"]["_target_"].endswith("StepLR")  # the paper's schedule fills in
     assert isinstance(build_optimizer(module.hparams["optim"], module.parameters()), torch.optim.SGD)
@@ -131,7 +130,7 @@ def test_default_monitor_names_a_validation_key_on_a_validation_split():
 
 def test_lr_factors_make_parameter_groups_scheduled_like_the_rest():
     module = PPPLitModule(
-        model=_TINY_NET, optim={"_target_": "torch.optim.AdamW", "lr": 2e-3}, lr_factors={"pnp": 0.25}
+        model=_tiny_net(), optim={"_target_": "torch.optim.AdamW", "lr": 2e-3}, lr_factors={"pnp": 0.25}
     )
     groups = module.parameter_groups()
     assert [g.get("lr") for g in groups] == [None, pytest.approx(5e-4)]
@@ -146,14 +145,12 @@ def test_lr_factors_make_parameter_groups_scheduled_like_the_rest():
     trunk, head = (g["lr"] for g in optimizer.param_groups)
     assert head == pytest.approx(0.25 * trunk)
     with pytest.raises(ValueError, match="lr_factors.*'patch'"):
-        PPPLitModule(model=_TINY_NET, lr_factors={"patch": 0.5}).parameter_groups()
+        PPPLitModule(model=_tiny_net(), lr_factors={"patch": 0.5}).parameter_groups()
 
 
-_TINY_NET = {
-    "encoder_depth": 18,
-    "encoder_width": 16,
-    "decoder_width": 16,
-    "in_size": 64,
-    "out_size": 16,
-    "patch_pnp": {"hidden": 16, "fc_dims": [32], "num_groups": 4},
-}
+def _tiny_net() -> PPPNet:
+    """PPP-Net at the tiny size with narrow encoders (ResNet-18 of width 16), decoder 16, Patch-PnP 16 / [32]."""
+    sizes = ["model_size.encoder_width=16", "model_size.decoder_width=16", "model_size.pnp.hidden=16"]
+    return compose_model(
+        "pppnet", ["model/size=tiny", *sizes, "model_size.pnp.fc_dims=[32]", "model_size.pnp.num_groups=4"]
+    )

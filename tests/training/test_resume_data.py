@@ -26,8 +26,7 @@ def _dm():
     return PolarDataModule(
         None,
         ["knife"],
-        in_size=32,
-        out_size=8,
+        roi={"in_size": 32, "out_size": 8},
         batch_size=2,
         num_workers=0,
         seed=7,

@@ -14,13 +14,13 @@ from pppkit.apps.train import run_train
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 
 EXPERIMENTS = sorted(p.stem for p in (Path(__file__).parents[2] / "pppkit" / "conf" / "experiment").glob("*.yaml"))
-EXPECTED_MODEL = {
-    "demo": ("full", "dual"),
-    "paper": ("full", "dual"),
-    "ablation_rgb": ("rgb", "dual"),
-    "ablation_polar_rgb": ("polar_rgb", "dual"),
-    "ablation_polar_rgb_normals": ("polar_rgb_normals", "dual"),
-    "ablation_concat": ("full", "concat"),
+EXPECTED_MODEL = {  # experiment -> (the composition's branches, whether it predicts normals)
+    "demo": (["polar", "physical"], True),
+    "paper": (["polar", "physical"], True),
+    "ablation_rgb": (["rgb"], False),
+    "ablation_polar_rgb": (["polar"], False),
+    "ablation_polar_rgb_normals": (["polar"], True),
+    "ablation_concat": (["joint"], True),
 }
 
 
@@ -43,8 +43,8 @@ class _Capture(L.Callback):
 @pytest.mark.parametrize("experiment", EXPERIMENTS)
 def test_fast_dev_run_each_experiment(experiment, tmp_path):
     cfg = compose("train", [f"experiment={experiment}", *TINY, "trainer.fast_dev_run=true", "eval_after_fit=false"])
-    variant, fusion = EXPECTED_MODEL[experiment]
-    assert (cfg.model.variant, cfg.model.fusion) == (variant, fusion)
+    branches, normals = EXPECTED_MODEL[experiment]
+    assert ([k for k, v in cfg.model.branches.items() if v], cfg.model.heads.normals) == (branches, normals)
     cap = _Capture()
     out = run_train(cfg, tmp_path, datamodule=BoxDataModule(train=4, val=4, test=4), callbacks=[cap])
     assert out.global_step == 1
@@ -52,7 +52,7 @@ def test_fast_dev_run_each_experiment(experiment, tmp_path):
     assert torch.isfinite(metrics["train/loss"])
     for key in ("val/loss", "val/patch/add_s@0.1d", "val/ransac/add_s@0.1d"):
         assert key in metrics, sorted(metrics)
-    assert ("val/normals/mean" in metrics) == (variant in ("full", "polar_rgb_normals"))
+    assert ("val/normals/mean" in metrics) == normals
     # each loss term of the paper is logged
     for term in ("rot", "center", "z", "mask", "nocs"):
         assert f"train/{term}" in metrics, sorted(metrics)
@@ -107,7 +107,8 @@ def test_checkpoint_is_plain_and_rebuilds_the_net(tmp_path):
     out = run_train(_train_cfg(1), tmp_path, datamodule=BoxDataModule(train=4, val=4, test=4))
     ckpt = load_checkpoint(out.last_ckpt)  # torch.load(weights_only=True) inside
     hp = ckpt["hyper_parameters"]
-    assert hp["model"]["in_size"] == 64 and hp["model"]["variant"] == "full"
+    assert hp["model"]["in_size"] == 64 and hp["model"]["_target_"] == "pppkit.models.PPPNet"
+    assert hp["roi"] is None  # a DataModule of one's own without a RoiConfig: the Predictor then uses the defaults
     assert hp["optim"]["lr"] == 1e-3 and hp["scheduler"]["step_size"] == 1
     assert hp["objects"][0]["name"] == "box"
     net = net_from_checkpoint(ckpt)

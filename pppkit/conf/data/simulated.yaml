@@ -19,12 +19,15 @@ batch_size: 16
 val_batch_size: null
 num_workers: 2
 pin_memory: true
-padding: 1.5
-zoom_scale: [0.75, 1.25]       # dynamic zoom-in at training
-zoom_shift: 0.25
+roi:                           # pppkit.geometry.RoiConfig: the ROI geometry of training, evaluation and the Predictor
+  in_size: ${oc.select:model.in_size,256}  # the model's ROI side and map side (stored in the checkpoint with the rest)
+  out_size: ${oc.select:model.out_size,64}
+  padding: 1.5                 # ROI side / longer box side
+  zoom_scale: [0.75, 1.25]     # dynamic zoom-in at training
+  zoom_shift: 0.25
+  bbox_jitter: 0.0             # test-time box jitter (fraction of the box size)
 test_bbox: gt                  # gt | pred (pred_bbox.json)
 test_detections: null           # with test_bbox=pred: a BOP detections JSON instead of pred_bbox.json (docs/metrics.md)
-bbox_jitter: 0.0
 num_points: 1000
 val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns
 val_fraction: 0.1              # share of the training frames for validation (derived when split.json has no "val")

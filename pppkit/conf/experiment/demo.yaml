@@ -16,9 +16,10 @@ defaults:
   - override /optim: adamw
   - override /scheduler: cosine
 
-model:
+model_size:
   encoder_width: 32             # half-width ResNet-18: ~2.4x faster encoders on the CPU, similar accuracy per step
-  patch_pnp: {hidden: 128, fc_dims: [512, 256], num_groups: 32}   # the small size's head is 64 / [256, 128]
+  pnp: {hidden: 128, fc_dims: [512, 256], num_groups: 32}   # the small size's head is 64 / [256, 128]
+model:
   pnp_grad: 0.3333333           # with loss.pose.w_rot=3: the trunk gets the pose gradient of w_rot=1
 loss:
   pose: {w_rot: 3.0}            # with the wider head: 18 -> 7 deg in 600 steps on ground-truth maps (benchmarks/patch_pnp_head.py)
@@ -40,8 +41,7 @@ data:
   val_fraction: 0.05            # ~67 validation frames choose the checkpoint
   batch_size: 16
   num_workers: 0                # on 2 cores a loader process competes with the 2 compute threads
-  zoom_scale: [0.9, 1.1]
-  zoom_shift: 0.1
+  roi: {zoom_scale: [0.9, 1.1], zoom_shift: 0.1}
 optim:
   lr: 2.0e-3
   weight_decay: 1.0e-2

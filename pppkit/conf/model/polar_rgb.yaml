@@ -1,5 +1,10 @@
-# Ablation (paper Table 1): the four polarised RGB images (+ AOLP, DOLP), no physical priors, no normals head.
+# Ablation (paper Table 1): the four polarised RGB images (+ AOLP, DOLP), no physical-priors
+# branch, no normals head.
 defaults:
   - pppnet
   - _self_
-variant: polar_rgb
+
+branches:
+  physical: null
+heads:
+  normals: false

@@ -1,5 +1,8 @@
-# Ablation (paper Table 1): polarised RGB with the normals output head, no physical-priors encoder.
+# Ablation (paper Table 1): polarised RGB (+ AOLP, DOLP) with the normals output head, no
+# physical-priors branch.
 defaults:
   - pppnet
   - _self_
-variant: polar_rgb_normals
+
+branches:
+  physical: null

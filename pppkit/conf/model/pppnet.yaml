@@ -1,17 +1,49 @@
-# PPP-Net, full model (polarised images + AOLP/DOLP encoder, physical-priors encoder, dual fusion).
-# Size defaults to the paper's (ResNet-34, ROI 256 -> 64, decoder width 256); pick
-# `model/size=cpu` for the reduced CPU configuration or `model/size=tiny` for tests.
+# PPP-Net, full model, composed from pppkit's blocks (every node with a _target_ is one block):
+# physical priors -> two branches (polarised images + AOLP/DOLP, and the prior normals), each an
+# input block feeding a ResNet encoder -> skip decoder -> mask/normals/NOCS heads -> Patch-PnP.
+# Size: model/size=paper (default: ResNet-34, ROI 256 -> 64, decoder 256), cpu, small or tiny
+# (they set the `model_size` node that the blocks below read).
+# Swap one block by an override, e.g.
+#   pppkit-train model.branches.physical.encoder._target_=mypkg.MyEncoder
+# (each branch builds its input block, then its encoder with in_channels = the block's
+# out_channels; an encoder returns a feature pyramid and lists its .channels per level).
 defaults:
-  - _self_
   - size: paper
+  - _self_
 
-variant: full          # full | rgb | polar_rgb | polar_rgb_normals  (paper Table 1)
-fusion: dual           # dual (two encoders, authors' design) | concat (one encoder, Deep-SfP style)
-coord_channels: 2      # 2D coordinate map channels fed to Patch-PnP
+_target_: pppkit.models.PPPNet
+in_size: ${model_size.in_size}      # ROI side S
+out_size: ${model_size.out_size}    # side s of the dense maps and of Patch-PnP's input
+image_channels: 3                   # 3 RGB, 1 mono
+coord_channels: 2                   # 2D coordinate map channels fed to Patch-PnP
+priors:                             # pppkit.polar.PolarPriors: {angles: [...]} for a mirrored sensor,
+  _target_: pppkit.polar.PolarPriors  # {projection: orthographic}; per_channel: true needs the polar
+                                    # fusion's polar_channels = image_channels
+branches:                           # name -> input block + encoder, in the decoder's order; null drops one
+  polar:
+    fusion: {_target_: pppkit.models.PolarFusion, _partial_: true, image_channels: "${model.image_channels}", polar_channels: 1,
+             branch_channels: 16, out_channels: 16}
+    encoder: {_target_: pppkit.models.ResNetEncoder, _partial_: true, depth: "${model_size.encoder_depth}",
+              width: "${model_size.encoder_width}"}
+  physical:
+    fusion: {_target_: pppkit.models.PriorFusion, _partial_: true, branch_channels: 16, out_channels: 16}
+    encoder: {_target_: pppkit.models.ResNetEncoder, _partial_: true, depth: "${model_size.encoder_depth}",
+              width: "${model_size.encoder_width}"}
+decoder:                            # called with the encoders' channels, in_size and out_size
+  _target_: pppkit.models.SkipDecoder
+  _partial_: true
+  width: ${model_size.decoder_width}
+heads:                              # called with the decoder's width
+  _target_: pppkit.models.GeometryHeads
+  _partial_: true
+  normals: true
+pnp:                                # Patch-PnP, called with its input channels and size; null = no learned head
+  _target_: pppkit.pnp.PatchPnP
+  _partial_: true
+  hidden: ${model_size.pnp.hidden}
+  fc_dims: ${model_size.pnp.fc_dims}
+  num_groups: ${model_size.pnp.num_groups}
 mask_attention: none   # none (paper) | mul (NOCS, normals x predicted mask) | concat (mask as a Patch-PnP channel)
 pnp_grad: 1.0          # gradient factor from Patch-PnP's input into the dense maps (1 = end to end, paper; 0 = detached)
-patch_pnp: null        # extra PatchPnP kwargs (hidden, num_convs, fc_dims, norm, ...); null = defaults
-priors: null           # PolarPriors kwargs, e.g. {angles: [...]} for a mirrored sensor, {per_channel: true},
-                       # {projection: orthographic} (zenith from the optical axis instead of each pixel's ray)
-encoder_weights: null  # torchvision ResNet-18/34 state_dict file (ImageNet) for both encoders; null = random init
+encoder_weights: null  # torchvision ResNet-18/34 state_dict file (ImageNet) for every encoder; null = random init
 channels_last: true    # NHWC weights/activations: no NCHW<->blocked reorders around each CPU convolution (same values)

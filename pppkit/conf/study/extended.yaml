@@ -11,6 +11,6 @@ variants:
   polar_rgb: [model=polar_rgb]
   polar_rgb_normals: [model=polar_rgb_normals]
   concat: [model=concat]
-  orthographic: ["model.priors={projection:orthographic}"]   # every pixel viewed along the optical axis
+  orthographic: ["model.priors.projection=orthographic"]   # every pixel viewed along the optical axis
   eta15: [data.etas=1.5]         # the priors use eta = 1.5 for every object, at training and test
 seeds: [0]

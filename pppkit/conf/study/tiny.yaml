@@ -10,7 +10,7 @@ overrides: []
 recipes:
   demo:
     - model/size=tiny
-    - model.encoder_width=16
+    - model_size.encoder_width=16
     - data.name=study_tiny
     - data.camera={scale:0.2}
     - data.render.num_frames=8
