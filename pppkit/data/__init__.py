@@ -41,6 +41,14 @@ from pppkit.sim import (
     sample_texture,
 )
 
+from .annotate import (
+    AnnotationModel,
+    InstanceMaps,
+    annotate_dataset,
+    annotate_frame,
+    compare_maps,
+    load_annotation_models,
+)
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
 from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
@@ -60,6 +68,7 @@ from .writer import write_dataset, write_frame
 
 __all__ = [
     "AUGMENT_KEYS",
+    "AnnotationModel",
     "BOP_TARGETS",
     "DEFAULT_CAMERA",
     "OBJECT_MATERIALS",
@@ -69,6 +78,7 @@ __all__ = [
     "Camera",
     "DatasetMismatchError",
     "EpochSampler",
+    "InstanceMaps",
     "Environment",
     "Frame",
     "Material",
@@ -84,7 +94,10 @@ __all__ = [
     "SceneConfig",
     "SimulatedPolarDataset",
     "add_sensor_noise",
+    "annotate_dataset",
+    "annotate_frame",
     "cast_rays",
+    "compare_maps",
     "corner_normals",
     "decode_nocs",
     "decode_normals",
@@ -94,6 +107,7 @@ __all__ = [
     "fingerprint_hash",
     "fresnel_reflectance",
     "get_object",
+    "load_annotation_models",
     "load_bop_scene",
     "load_fingerprint",
     "load_split",

@@ -312,7 +312,7 @@ class PolarPoseDataset(_RoiDataset):
             if im_id not in info or len(info[im_id]) != len(gt[im_id]):
                 raise ValueError(
                     f"{folder / 'scene_gt_info.json'}: image id {im_id} missing or its object count "
-                    f"differs from scene_gt.json"
+                    f"differs from scene_gt.json (instances without maps: make them with pppkit-annotate)"
                 )
             for k, entry in enumerate(gt[im_id]):
                 obj_id = entry["obj_id"]

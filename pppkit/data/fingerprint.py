@@ -64,6 +64,14 @@ def _object_entry(obj: ObjectModel) -> dict[str, Any]:
     return {"obj_id": int(obj.obj_id), "mesh_sha256": _mesh_sha256(obj), "material": material}
 
 
+def _scene_entry(config: SceneConfig) -> dict[str, Any]:
+    """The scene config as stored; without companions the key is left out, so renders made before it existed still match."""
+    scene = asdict(config)
+    if not scene["companions"]:
+        del scene["companions"]
+    return scene
+
+
 def render_fingerprint(
     objects: Sequence[ObjectModel],
     camera: Camera,
@@ -95,7 +103,7 @@ def render_fingerprint(
         {
             "renderer": RENDERER_VERSION,
             "camera": asdict(camera),
-            "scene": asdict(config),
+            "scene": _scene_entry(config),
             "seed": int(seed),
             "split": {"train_fraction": float(split), "val_fraction": float(val_fraction)},
             "write_depth": bool(write_depth),

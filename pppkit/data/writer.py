@@ -27,7 +27,7 @@ from pppkit.io import (
     save_scene_gt,
     save_scene_gt_info,
 )
-from pppkit.sim import Camera, Frame, ObjectModel, SceneConfig, render_frame, resolve_objects
+from pppkit.sim import Camera, Frame, ObjectModel, SceneConfig, get_object, render_frame, resolve_objects
 
 from .fingerprint import (
     FINGERPRINT_FILE,
@@ -65,7 +65,9 @@ _WORKER: dict[str, Any] = {}  # the render settings of this (worker) process
 def write_frame(folder: str | Path, im_id: int, frame: Frame, *, write_depth: bool = True) -> dict[str, Any]:
     """Write one frame's images into an object folder; return its record (GT, camera, info).
 
-    The record is not written here (see :func:`write_dataset`, which writes it last).
+    The record is not written here (see :func:`write_dataset`, which writes it last). The maps
+    written are the target's; a frame's companions (``SceneConfig.companions``) are listed in the
+    record only, as further ``scene_gt`` instances (their maps: :func:`~pppkit.data.annotate_dataset`).
     """
     folder = Path(folder)
     bits = frame.bits or 16
@@ -93,7 +95,7 @@ def write_frame(folder: str | Path, im_id: int, frame: Frame, *, write_depth: bo
             folder / DEPTH_DIR / f"{im_id:06d}.png",
             np.clip(depth, 0, 65535).astype(np.uint16),
         )
-    return {
+    record: dict[str, Any] = {
         "scene_gt": {
             "obj_id": int(frame.obj_id),
             "R": frame.R.reshape(-1).tolist(),
@@ -113,6 +115,12 @@ def write_frame(folder: str | Path, im_id: int, frame: Frame, *, write_depth: bo
             "visib_fract": float(frame.visib_fract),
         },
     }
+    if frame.companions:  # further instances of scene_gt; their maps and info come from pppkit-annotate
+        record["companions"] = [
+            {"obj_id": int(c["obj_id"]), "R": c["R"].reshape(-1).tolist(), "t": c["t"].tolist()}
+            for c in frame.companions
+        ]
+    return record
 
 
 def _init_worker(
@@ -165,13 +173,9 @@ def _finalise_folder(folder: Path, num_frames: int) -> None:
     gt, cam, info = {}, {}, {}
     for im_id in range(num_frames):
         rec = json.loads((folder / RECORDS_DIR / f"{im_id:06d}.json").read_text())
-        g = rec["scene_gt"]
         gt[im_id] = [
-            {
-                "obj_id": g["obj_id"],
-                "R": np.asarray(g["R"]).reshape(3, 3),
-                "t": np.asarray(g["t"]),
-            }
+            {"obj_id": g["obj_id"], "R": np.asarray(g["R"]).reshape(3, 3), "t": np.asarray(g["t"])}
+            for g in [rec["scene_gt"], *rec.get("companions", [])]
         ]
         c = dict(rec["scene_camera"])
         c["K"] = np.asarray(c["K"]).reshape(3, 3)
@@ -349,7 +353,8 @@ def write_dataset(
     _claim_root(
         root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite
     )
-    _write_models(root, objs)
+    names = {o.name for o in objs}
+    _write_models(root, objs + [get_object(n) for n in dict.fromkeys(config.companions) if n not in names])
     todo, skipped = [], 0
     for k, obj in enumerate(objs):
         folder = root / obj.name

@@ -12,13 +12,13 @@ writes and reads datasets of its frames.
 from __future__ import annotations
 
 from .camera import DEFAULT_CAMERA, Camera, pixel_rays
-from .compositing import Visibility, composite
+from .compositing import Visibility, cast_into_image, composite, nearest_surface
 from .environment import Environment, ProceduralTexture, sample_environment, sample_texture
 from .materials import MATERIAL_KINDS, Material
 from .mesh import corner_normals
 from .polarisation import stokes_image
 from .raycast import Body, MeshIntersector, RayHits, cast_rays
-from .render import RENDERER_VERSION, Frame, render_frame, render_scene
+from .render import RENDERER_VERSION, Frame, pixel_box, render_frame, render_scene
 from .scene import SCENE_ETA, Scene, SceneConfig, Surface, sample_scene, upright_rotation
 from .sensor import auto_exposure_gain, expose, mosaic_raw
 from .shading import ShadedImage, SurfacePoints, fresnel_reflectance, fresnel_rs_rp, shade_image, shade_surface
@@ -47,6 +47,7 @@ __all__ = [
     "Surface",
     "Visibility",
     "auto_exposure_gain",
+    "cast_into_image",
     "cast_rays",
     "composite",
     "corner_normals",
@@ -55,7 +56,9 @@ __all__ = [
     "fresnel_rs_rp",
     "get_object",
     "mosaic_raw",
+    "nearest_surface",
     "object_from_mesh",
+    "pixel_box",
     "pixel_rays",
     "render_frame",
     "render_scene",

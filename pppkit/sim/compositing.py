@@ -10,7 +10,7 @@ from .camera import Camera, pixel_rays
 from .raycast import Body, RayHits, cast_rays
 from .scene import Scene
 
-__all__ = ["Visibility", "composite"]
+__all__ = ["Visibility", "cast_into_image", "composite", "nearest_surface"]
 
 
 @dataclass
@@ -37,8 +37,8 @@ class Visibility:
     visib: np.ndarray
 
 
-def _cast_into_image(body: Body, camera: Camera, rays: np.ndarray) -> tuple[RayHits, np.ndarray]:
-    """Cast the pixel rays inside the body's pixel rectangle; return hits and their flat pixel ids."""
+def cast_into_image(body: Body, camera: Camera, rays: np.ndarray) -> tuple[RayHits, np.ndarray]:
+    """Cast the pixel rays ``(H, W, 3)`` inside the body's pixel rectangle; return hits and their flat pixel ids ``(n,)``."""
     u0, v0, u1, v1 = body.pixel_rect(camera)
     if u1 <= u0 or v1 <= v0:
         empty = cast_rays(body, np.zeros(3), np.zeros((0, 3)))
@@ -50,7 +50,7 @@ def _cast_into_image(body: Body, camera: Camera, rays: np.ndarray) -> tuple[RayH
     return hits, pix[hits.ray]
 
 
-def _nearest(plane_range: np.ndarray, hits: list[tuple[RayHits, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+def nearest_surface(plane_range: np.ndarray, hits: list[tuple[RayHits, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
     """Depth compositing: ``(depth_range (N,), label (N,))`` of the nearest of the plane and the bodies."""
     depth_range = plane_range.copy()
     label = np.zeros(len(plane_range), np.int32)  # 0 background, 1 target, 2 + i clutter i
@@ -82,10 +82,10 @@ def composite(scene: Scene, camera: Camera, min_visib_fract: float) -> Visibilit
     obj = scene.obj
     target = Body(obj.mesh, scene.R, scene.t, intersector=obj.intersector, radius=obj.radius)
     bodies = [target] + [b for b, _ in scene.clutter]
-    hits = [_cast_into_image(body, camera, rays) for body in bodies]
+    hits = [cast_into_image(body, camera, rays) for body in bodies]
     t_pix = hits[0][1]
     while True:
-        depth_range, label = _nearest(plane_range, hits)
+        depth_range, label = nearest_surface(plane_range, hits)
         occluders = np.unique(label[t_pix])
         occluders = occluders[occluders >= 2] - 2
         if len(occluders) == 0 or (label[t_pix] == 1).mean() >= min_visib_fract:

@@ -28,7 +28,7 @@ from .sensor import auto_exposure_gain, expose, mosaic_raw
 from .shading import ShadedImage, shade_image
 from .zoo import ObjectModel, get_object
 
-__all__ = ["RENDERER_VERSION", "Frame", "render_frame", "render_scene"]
+__all__ = ["RENDERER_VERSION", "Frame", "pixel_box", "render_frame", "render_scene"]
 
 
 #: Version of what the renderer draws, stored in every dataset fingerprint: raise it with any change
@@ -52,6 +52,8 @@ class Frame:
         bbox_obj, bbox_visib: ``(4,)`` int xywh boxes of the full and visible mask (-1s when empty).
         px_count_all, px_count_visib, visib_fract: BOP ``scene_gt_info`` statistics.
         bits: quantisation of ``quad``; raw: ``(H, W)`` mosaic when requested.
+        companions: the annotated companions kept in the frame (``SceneConfig.companions``), each
+            ``{"obj_id", "R" (3, 3), "t" (3,)}``; the maps above are the target's only.
         components: per-pixel noise-free parts when ``return_components``: ``diffuse``, ``specular``
             (3, H, W) radiance, ``albedo`` (3, H, W) of the target (its texture or material; 0
             elsewhere), ``diffuse_dolp``, ``specular_dolp`` (H, W), ``stokes`` (3, 3, H, W), ``gain``.
@@ -75,11 +77,12 @@ class Frame:
     visib_fract: float
     bits: int
     raw: np.ndarray | None = None
+    companions: list[dict[str, Any]] = field(default_factory=list)
     components: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def _bbox(pixels: np.ndarray, width: int) -> np.ndarray:
-    """``(4,)`` xywh box of flat pixel indices (-1s when there are none)."""
+def pixel_box(pixels: np.ndarray, width: int) -> np.ndarray:
+    """``(4,)`` int64 xywh box of flat pixel indices ``(n,)`` of an image ``width`` wide (-1s when there are none)."""
     ys, xs = np.divmod(pixels, width)
     if len(xs) == 0:
         return np.array([-1, -1, -1, -1], dtype=np.int64)
@@ -133,11 +136,16 @@ def _ground_truth(vis: Visibility, shaded: ShadedImage, camera: Camera) -> dict[
         "K": camera.K,
         "obj_id": obj.obj_id,
         "eta": float(obj.eta),
-        "bbox_obj": _bbox(vis.hits[0][1], W),
-        "bbox_visib": _bbox(pix, W),
+        "bbox_obj": pixel_box(vis.hits[0][1], W),
+        "bbox_visib": pixel_box(pix, W),
         "px_count_all": n_all,
         "px_count_visib": n_vis,
         "visib_fract": float(n_vis / n_all) if n_all else 0.0,
+        "companions": [
+            {"obj_id": int(surf.obj_id), "R": body.R.copy(), "t": body.t.copy()}
+            for body, surf in vis.scene.clutter
+            if surf.obj_id is not None
+        ],
     }
 
 

@@ -19,7 +19,7 @@ from .camera import DEFAULT_CAMERA, Camera
 from .environment import Environment, ProceduralTexture, sample_environment, sample_texture
 from .materials import Material
 from .raycast import Body, MeshIntersector
-from .zoo import ObjectModel
+from .zoo import ObjectModel, get_object
 
 __all__ = ["SCENE_ETA", "Scene", "SceneConfig", "Surface", "sample_scene", "upright_rotation"]
 
@@ -51,6 +51,10 @@ class SceneConfig:
             ``elevation`` above the table plane, with a camera roll up to ``roll``).
         elevation: range of the camera's elevation above the table plane (radians; ``"upright"``).
         roll: largest camera roll about the optical axis (radians; ``"upright"``).
+        companions: zoo names of annotated objects placed in every frame as occluders of the
+            target (random rotation, on its line of sight, clear of it; drawn after everything
+            else, so an empty tuple leaves every scene as it was). Their poses are
+            ``Frame.companions``; their maps come from :func:`pppkit.data.annotate_dataset`.
     """
 
     distance: tuple[float, float] = (0.25, 0.5)
@@ -71,6 +75,7 @@ class SceneConfig:
     rotation: str = "uniform"
     elevation: tuple[float, float] = (math.radians(15.0), math.radians(75.0))
     roll: float = math.radians(15.0)
+    companions: tuple[str, ...] = ()
 
     @classmethod
     def from_any(cls, config: SceneConfig | Mapping[str, Any] | None) -> SceneConfig:
@@ -107,10 +112,11 @@ class SceneConfig:
 
 @dataclass
 class Surface:
-    """Shading description of a clutter or background surface."""
+    """Shading description of a clutter or background surface (``obj_id``: of an annotated companion, else None)."""
 
     material: Material
     texture: ProceduralTexture | None
+    obj_id: int | None = None
 
 
 @dataclass
@@ -281,6 +287,28 @@ def _sample_clutter(
     return clutter
 
 
+def _sample_companions(
+    rng: np.random.Generator,
+    t: np.ndarray,
+    radius: float,
+    plane: tuple[np.ndarray, float],
+    camera: Camera,
+    config: SceneConfig,
+) -> list[tuple[Body, Surface]]:
+    """The annotated companions of ``config.companions``, each placed as an occluder of the target (None: no room)."""
+    out: list[tuple[Body, Surface]] = []
+    for name in config.companions:
+        comp = get_object(name)
+        always = replace(config, occluder_prob=1.0)
+        center = _place_clutter(rng, t, radius, comp.radius, plane, camera, always)
+        R = _random_rotation(rng)  # drawn either way: a companion without room changes no later draw
+        if center is None:
+            continue
+        body = Body(comp.mesh, R, center, intersector=comp.intersector, radius=comp.radius)
+        out.append((body, Surface(comp.material, None, obj_id=comp.obj_id)))
+    return out
+
+
 def sample_scene(
     obj: ObjectModel,
     rng: np.random.Generator,
@@ -313,4 +341,5 @@ def sample_scene(
     object_texture = _object_texture(rng, obj)
     clutter = _sample_clutter(rng, t, radius, (normal, offset), camera, config)
     exposure = float(rng.uniform(*config.exposure))
+    clutter += _sample_companions(rng, t, radius, (normal, offset), camera, config)
     return Scene(obj, R, t, clutter, normal, offset, plane_texture, plane_light, env, object_texture, exposure)
