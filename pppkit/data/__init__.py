@@ -50,7 +50,8 @@ from .annotate import (
     load_annotation_models,
 )
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
-from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
+from .bop import BOP_TARGETS, bop_split, load_bop_scene, load_bop_targets, write_bop_dataset
+from .bop_dataset import BopPolarDataset
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .fingerprint import (
     DatasetMismatchError,
@@ -75,6 +76,7 @@ __all__ = [
     "OBJECT_NAMES",
     "SAMPLE_KEYS",
     "Body",
+    "BopPolarDataset",
     "Camera",
     "DatasetMismatchError",
     "EpochSampler",
@@ -96,6 +98,7 @@ __all__ = [
     "add_sensor_noise",
     "annotate_dataset",
     "annotate_frame",
+    "bop_split",
     "cast_rays",
     "compare_maps",
     "corner_normals",
@@ -109,6 +112,7 @@ __all__ = [
     "get_object",
     "load_annotation_models",
     "load_bop_scene",
+    "load_bop_targets",
     "load_fingerprint",
     "load_split",
     "make_sample",

@@ -11,13 +11,18 @@ simulated by :func:`~pppkit.data.write_dataset`) into the layout the BOP toolkit
       <split>/<scene_id:06d>/            scene_id = obj_id: one object folder is one scene
         rgb/{im_id:06d}.png              unpolarised intensity, the mean of the four polarised images
         pol/{im_id:06d}_{0,45,90,135}.png  the polarised images (pppkit's own; the toolkit ignores it)
-        mask/{im_id:06d}_{gt_id:06d}.png, mask_visib/...   per instance (gt_id: index in scene_gt.json)
+        mask/{im_id:06d}_{gt_id:06d}.png, mask_visib/, gt_normals_visib/, gt_nocs_visib/
+                                         per instance (gt_id: index in scene_gt.json; the dense maps
+                                         in pppkit's encodings, :mod:`pppkit.data.layout`)
         depth/{im_id:06d}.png            where the source has depth (mm = value * depth_scale)
         scene_gt.json (mm), scene_camera.json, scene_gt_info.json
 
 Image ids stay pppkit's, so a results CSV of ``pppkit-eval`` (scene_id = obj_id, im_id) scores
-against this dataset as written. :func:`load_bop_scene` reads a BOP scene folder back (poses in
-metres, ``K``, boxes, masks).
+against this dataset as written. A frame may hold several instances (the target and its
+companions, :attr:`pppkit.sim.SceneConfig.companions`, once :func:`~pppkit.data.annotate_dataset`
+has made their maps). :func:`load_bop_scene` reads a BOP scene folder back (poses in metres,
+``K``, boxes, masks); :func:`bop_split` lists a BOP dataset's training and test images for
+:class:`~pppkit.data.BopPolarDataset`.
 """
 
 from __future__ import annotations
@@ -41,10 +46,10 @@ from pppkit.io import (
     save_scene_gt_info,
 )
 
-from .layout import ANGLE_SUFFIXES, DEPTH_DIR, MASK_DIR, MASK_VISIB_DIR, POL_DIR, read_image
+from .layout import ANGLE_SUFFIXES, DEPTH_DIR, MASK_DIR, MASK_VISIB_DIR, NOCS_DIR, NORMALS_DIR, POL_DIR, read_image
 from .splits import load_split
 
-__all__ = ["BOP_TARGETS", "load_bop_scene", "write_bop_dataset"]
+__all__ = ["BOP_TARGETS", "bop_split", "load_bop_scene", "load_bop_targets", "write_bop_dataset"]
 
 BOP_TARGETS = "test_targets_bop19.json"  # the toolkit's default targets file name
 
@@ -69,23 +74,35 @@ def _unpolarised(pol: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def _scene_id(gt: dict[int, list[dict[str, Any]]], ids: Sequence[int], folder: Path) -> int:
-    obj_ids = sorted({int(e["obj_id"]) for i in ids for e in gt[i]})
+    """The folder's object (every frame's first instance; the others are its companions)."""
+    obj_ids = sorted({int(gt[i][0]["obj_id"]) for i in ids})
     if len(obj_ids) != 1:
         raise ValueError(f"{folder}: a BOP scene is one object folder with one obj_id, got obj_ids {obj_ids}")
     return obj_ids[0]
 
 
-def _copy_frame(folder: Path, im_id: int, scene: Path) -> list[np.ndarray]:
-    """Copy one frame's polarised images, masks and depth into a BOP scene, add its ``rgb``; return the images."""
+def _instance_map(folder: Path, kind: str, im_id: int, k: int, count: int) -> Path:
+    """A stored map of instance ``k``: BOP's per-instance name, or the per-frame name of a single-instance frame."""
+    path = folder / kind / f"{im_id:06d}_{k:06d}.png"
+    return path if path.is_file() or count > 1 else folder / kind / f"{im_id:06d}.png"
+
+
+def _copy_frame(folder: Path, im_id: int, scene: Path, count: int) -> list[np.ndarray]:
+    """Copy one frame's polarised images, per-instance maps and depth into a BOP scene, add its ``rgb``; return the images."""
     pol_paths = [folder / POL_DIR / f"{im_id:06d}_{a}.png" for a in ANGLE_SUFFIXES]
     pol = [read_image(p) for p in pol_paths]
     for src in pol_paths:
         _copy(src, scene / POL_DIR / src.name)
     _write_image(scene / "rgb" / f"{im_id:06d}.png", _unpolarised(pol))
-    for kind in (MASK_DIR, MASK_VISIB_DIR):
-        src = folder / kind / f"{im_id:06d}.png"
-        if kind == MASK_VISIB_DIR or src.is_file():
-            _copy(src, scene / kind / f"{im_id:06d}_{0:06d}.png")
+    for k in range(count):
+        for kind in (MASK_DIR, MASK_VISIB_DIR, NORMALS_DIR, NOCS_DIR):
+            src = _instance_map(folder, kind, im_id, k, count)
+            if kind == MASK_VISIB_DIR and not src.is_file():
+                raise FileNotFoundError(
+                    f"{src}: no visible mask of instance {k} of image {im_id}; make the maps with pppkit-annotate"
+                )
+            if src.is_file():
+                _copy(src, scene / kind / f"{im_id:06d}_{k:06d}.png")
     depth = folder / DEPTH_DIR / f"{im_id:06d}.png"
     if depth.is_file():
         _copy(depth, scene / DEPTH_DIR / depth.name)
@@ -113,8 +130,9 @@ def write_bop_dataset(
         ``{"root": out, "scenes": {split: {object name: scene_id}}, "images": count, "targets": count}``.
 
     Raises:
-        ValueError: a split missing from ``split.json``, an object folder with several obj_ids or a
-            frame with several instances (pppkit's masks are per frame), two folders of one obj_id.
+        ValueError: a split missing from ``split.json``, an object folder whose frames start with
+            different obj_ids, two folders of one obj_id, a frame whose ``scene_gt_info.json`` does
+            not describe every instance (run :func:`~pppkit.data.annotate_dataset` first).
         FileNotFoundError: a file the BOP layout needs (named).
 
     Example:
@@ -150,13 +168,25 @@ def write_bop_dataset(
             scenes[split][name] = scene_id
             camera = camera or frame_camera
             if split == "test":
-                targets += [{"im_id": i, "inst_count": 1, "obj_id": scene_id, "scene_id": scene_id} for i in ids]
+                targets += _targets(root / name, ids, scene_id)
             images += len(ids)
     if camera is not None:
         (out / "camera.json").write_text(json.dumps(camera, indent=2) + "\n")
     if "test" in splits:
         (out / BOP_TARGETS).write_text(json.dumps(targets, indent=2) + "\n")
     return {"root": str(out), "scenes": scenes, "images": images, "targets": len(targets)}
+
+
+def _targets(folder: Path, ids: Sequence[int], scene_id: int) -> list[dict[str, int]]:
+    """BOP test targets of a folder's images: one per (image, object) with its instance count."""
+    gt = load_scene_gt(folder / "scene_gt.json", unit="m")
+    out = []
+    for im_id in ids:
+        counts: dict[int, int] = {}
+        for entry in gt[im_id]:
+            counts[int(entry["obj_id"])] = counts.get(int(entry["obj_id"]), 0) + 1
+        out += [{"im_id": im_id, "inst_count": n, "obj_id": o, "scene_id": scene_id} for o, n in sorted(counts.items())]
+    return out
 
 
 def _write_models(root: Path, out: Path) -> None:
@@ -187,11 +217,12 @@ def _write_scene(
     scene = split_dir / f"{scene_id:06d}"
     camera: dict[str, float] = {}
     for im_id in ids:
-        if len(gt[im_id]) != 1:
+        if len(info[im_id]) != len(gt[im_id]):
             raise ValueError(
-                f"{folder / 'scene_gt.json'}: image {im_id} has {len(gt[im_id])} instances; pppkit's masks are per frame (one)"
+                f"{folder / 'scene_gt_info.json'}: image {im_id} has {len(info[im_id])} entries for "
+                f"{len(gt[im_id])} instances of scene_gt.json; make the maps and the info with pppkit-annotate"
             )
-        pol = _copy_frame(folder, im_id, scene)
+        pol = _copy_frame(folder, im_id, scene, len(gt[im_id]))
         camera = camera or _camera_json(cams[im_id], pol[0].shape)
     save_scene_gt(scene / "scene_gt.json", {i: gt[i] for i in ids}, unit="mm")
     save_scene_camera(scene / "scene_camera.json", {i: cams[i] for i in ids})
@@ -250,6 +281,68 @@ def load_bop_scene(scene_dir: str | Path, *, masks: bool = True) -> dict[int, di
                     entry[kind] = read_image(path) > 0 if path.is_file() else None
             entries.append(entry)
         out[im_id] = {"K": cams[im_id]["K"], "depth_scale": cams[im_id]["depth_scale"], "objects": entries}
+    return out
+
+
+def load_bop_targets(path: str | Path) -> list[dict[str, int]]:
+    """Read a BOP test targets file (``test_targets_bop19.json``): ``[{"scene_id", "im_id", "obj_id", "inst_count"}]``.
+
+    Raises:
+        ValueError: corrupt JSON or an entry without one of the four integer keys (named).
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: invalid JSON ({err})") from err
+    if not isinstance(data, list):
+        raise ValueError(f"{path}: a targets file is a list of entries, got {type(data).__name__}")
+    out = []
+    for k, entry in enumerate(data):
+        keys = ("scene_id", "im_id", "obj_id", "inst_count")
+        if not isinstance(entry, dict) or any(not isinstance(entry.get(key), int) for key in keys):
+            raise ValueError(f"{path}: entry {k} must hold integer {', '.join(keys)}, got {entry!r}")
+        out.append({key: int(entry[key]) for key in keys})
+    return out
+
+
+def bop_split(
+    root: str | Path, train_split: str = "train", test_split: str = "test", targets: str | None = BOP_TARGETS
+) -> dict[str, Any]:
+    """The training and test images of a BOP dataset, in the form of ``split.json`` (:func:`~pppkit.data.load_split`).
+
+    Scene keys are the scene folders relative to ``root`` (``"train/000001"``).
+
+    Args:
+        root: the BOP dataset (``<split>/<scene_id:06d>/scene_gt.json``).
+        train_split: the folder of the training scenes (every image of ``scene_gt.json``).
+        test_split: the folder of the test scenes.
+        targets: the targets file under ``root`` that picks the test images (``None`` or absent:
+            every image of ``test_split``).
+
+    Returns:
+        ``{"train": {scene: ids}, "test": {scene: ids}, "seed": 0}``.
+
+    Raises:
+        FileNotFoundError: a split folder without scenes.
+        ValueError: a target naming a scene or image that ``test_split`` does not hold.
+    """
+    root = Path(root)
+    out: dict[str, Any] = {"seed": 0}
+    for key, folder in (("train", train_split), ("test", test_split)):
+        scenes = sorted(p.parent for p in (root / folder).glob("*/scene_gt.json"))
+        if not scenes:
+            raise FileNotFoundError(f"{root / folder}: no BOP scenes (<scene_id:06d>/scene_gt.json) in the {key} split")
+        out[key] = {f"{folder}/{p.name}": sorted(load_scene_gt(p / "scene_gt.json", unit="mm")) for p in scenes}
+    if targets is not None and (root / targets).is_file():
+        picked: dict[str, set[int]] = {}
+        held = {name: set(ids) for name, ids in out["test"].items()}
+        for t in load_bop_targets(root / targets):
+            name = f"{test_split}/{t['scene_id']:06d}"
+            if t["im_id"] not in held.get(name, ()):
+                raise ValueError(f"{root / targets}: scene {t['scene_id']} image {t['im_id']} is not in {root / name}")
+            picked.setdefault(name, set()).add(t["im_id"])
+        out["test"] = {name: sorted(ids) for name, ids in sorted(picked.items())}
     return out
 
 

@@ -1,4 +1,4 @@
-"""LightningDataModule over :class:`PolarPoseDataset` (on disk) or :class:`SimulatedPolarDataset`."""
+"""LightningDataModule over :class:`PolarPoseDataset` / :class:`BopPolarDataset` (on disk) or :class:`SimulatedPolarDataset`."""
 
 from __future__ import annotations
 
@@ -16,6 +16,8 @@ from pppkit.sim import Camera
 
 from .augment import PhotometricAugment
 from .cache import FrameCache
+from .bop import bop_split
+from .bop_dataset import BopPolarDataset
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .sampling import EpochSampler
 from .splits import load_split, with_validation
@@ -66,6 +68,10 @@ class PolarDataModule(LightningDataModule):
             ``num_workers > 0`` each worker gets ``cache_bytes // num_workers`` and keeps its cache
             across epochs only with ``persistent_workers`` (otherwise the cache is refilled every
             epoch and brings nothing); with ``num_workers=0`` it lives in the main process.
+        layout: ``"pppkit"`` (``root/split.json``, one folder per object) or ``"bop"`` (a BOP
+            dataset read by :class:`~pppkit.data.BopPolarDataset`: several objects per frame, mm).
+        bop: with ``layout="bop"``, :func:`~pppkit.data.bop_split`'s ``train_split``,
+            ``test_split`` and ``targets``.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
@@ -106,8 +112,13 @@ class PolarDataModule(LightningDataModule):
         cache_bytes: int = 4 * 2**30,
         augment: Mapping[str, Any] | None = None,
         etas: float | Mapping[str, float] | None = None,
+        layout: str = "pppkit",
+        bop: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
+        if layout not in ("pppkit", "bop"):
+            raise ValueError(f"layout must be 'pppkit' (split.json, one folder per object) or 'bop', got {layout!r}")
+        self.layout, self.bop = layout, dict(bop or {})
         if etas is not None and root is None:
             raise ValueError(
                 "etas: the refractive-index override applies to on-disk datasets (root=None simulates on the fly)"
@@ -172,12 +183,15 @@ class PolarDataModule(LightningDataModule):
                 **asdict(self.roi),
             )
         split = "train" if train else (self.val_split if stage == "val" else "test")
-        ids = with_validation(load_split(self.root), self.val_fraction)[split]
+        bop = self.layout == "bop"
+        split_data = bop_split(self.root, **self.bop) if bop else load_split(self.root)
+        ids = with_validation(split_data, self.val_fraction)[split]
         etas = self.etas
-        if isinstance(etas, (int, float)):  # one index for every object of the split
+        if isinstance(etas, (int, float)) and not bop:  # one index for every object of the split
             names = [self.objects] if isinstance(self.objects, str) else (self.objects or ids)
             etas = {str(name): float(etas) for name in names}
-        return PolarPoseDataset(
+        dataset, extra = (BopPolarDataset, self.bop) if bop else (PolarPoseDataset, {})
+        return dataset(
             self.root,
             ids,
             self.objects,
@@ -190,6 +204,7 @@ class PolarDataModule(LightningDataModule):
             augment=self.augment if train else None,
             cache_bytes=self.cache if stage != "test" else 0,
             num_points=self.num_points,
+            **extra,
             **asdict(self.roi),
         )
 

@@ -316,6 +316,8 @@ class PolarPoseDataset(_RoiDataset):
                 )
             for k, entry in enumerate(gt[im_id]):
                 obj_id = entry["obj_id"]
+                if not self._keeps(name, im_id, obj_id):
+                    continue
                 if obj_id not in opts.infos:
                     raise ValueError(
                         f"{opts.infos_path}: object id {obj_id} (from {folder / 'scene_gt.json'}) is missing"
@@ -323,7 +325,7 @@ class PolarPoseDataset(_RoiDataset):
                 if obj_id not in self.metas:
                     self.metas[obj_id] = load_object_meta(
                         obj_id,
-                        name,
+                        self._object_name(name, obj_id, opts.infos[obj_id]),
                         opts.infos[obj_id],
                         opts.models_root,
                         opts.num_points,
@@ -346,9 +348,23 @@ class PolarPoseDataset(_RoiDataset):
                         "t": entry["t"],
                         "K": K,
                         "bbox": np.asarray(box, dtype=np.float64),
-                        "scene_id": obj_id,
+                        "scene_id": self._scene_of(name, obj_id),
                     }
                 )
+
+    # the hooks a layout of other folders overrides (BopPolarDataset): PPP-Net's folder = one object = one scene
+
+    def _keeps(self, name: str, im_id: int, obj_id: int) -> bool:
+        """Whether the instance of ``obj_id`` in image ``im_id`` of folder ``name`` is a sample."""
+        return True
+
+    def _object_name(self, name: str, obj_id: int, info: Mapping[str, Any]) -> str:
+        """The name of object ``obj_id`` first met in folder ``name`` (``info``: its models_info entry)."""
+        return name
+
+    def _scene_of(self, name: str, obj_id: int) -> int:
+        """The BOP scene id of folder ``name`` (pppkit's layout: the object's id)."""
+        return obj_id
 
     def _instance_box(
         self,
@@ -361,10 +377,12 @@ class PolarPoseDataset(_RoiDataset):
     ) -> Any:
         """The ROI box of one instance: its GT visible box, a BOP detection or its ``pred_bbox.json`` entry."""
         if opts.bop_dets is not None:
-            # scene_id = obj_id: one object folder is one BOP scene
-            box = best_detection(opts.bop_dets, obj_id, im_id, obj_id)
+            scene_id = self._scene_of(str(folder.relative_to(self.root)), obj_id)
+            box = best_detection(opts.bop_dets, scene_id, im_id, obj_id)
             if box is None:
-                raise ValueError(f"{opts.detections}: no detection of object {obj_id} in scene {obj_id}, image {im_id}")
+                raise ValueError(
+                    f"{opts.detections}: no detection of object {obj_id} in scene {scene_id}, image {im_id}"
+                )
             return box
         if self.bbox == "pred":
             if im_id not in preds:
