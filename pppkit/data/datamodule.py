@@ -15,9 +15,9 @@ from pppkit.geometry import RoiConfig
 from pppkit.sim import Camera
 
 from .augment import PhotometricAugment
-from .cache import FrameCache
 from .bop import bop_split
 from .bop_dataset import BopPolarDataset
+from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .sampling import EpochSampler
 from .splits import load_split, with_validation
