@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -284,13 +285,18 @@ def _scene_folders(root: Path, layout: str) -> list[Path]:
 
 
 def _image_size(scene: Path, im_id: int) -> tuple[int, int]:
-    """``(H, W)`` of a frame, from its first polarised image (or ``rgb/``, ``gray/``)."""
+    """``(H, W)`` of a frame, from the PNG header of its first polarised image (or ``rgb/``, ``gray/``)."""
     for path in (
         scene / POL_DIR / f"{im_id:06d}_{ANGLE_SUFFIXES[0]}.png",
         scene / "rgb" / f"{im_id:06d}.png",
         scene / "gray" / f"{im_id:06d}.png",
     ):
         if path.is_file():
+            with path.open("rb") as f:
+                head = f.read(24)
+            if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":  # width, height: big-endian
+                width, height = struct.unpack(">II", head[16:24])
+                return int(height), int(width)
             return read_image(path).shape[:2]
     raise FileNotFoundError(
         f"{scene}: no image of frame {im_id} (pol/{im_id:06d}_0.png, rgb/ or gray/) to take the image size from"
