@@ -28,6 +28,7 @@ PRIMARY = {
     "pppkit-train": ("train", []),
     "pppkit-eval": ("eval", []),
     "pppkit-render": ("render", []),
+    "pppkit-annotate": ("annotate", []),
     "pppkit-export": ("export", []),
     "pppkit-demo": ("train", ["experiment=demo"]),
     "pppkit-study": ("study", []),

@@ -423,7 +423,7 @@ def annotate_dataset(
         listed = ", ".join(str(p) for p in conflicts[:5])
         raise FileExistsError(
             f"{len(conflicts)} map files were not written by pppkit-annotate and would be overwritten "
-            f"(e.g. {listed}). Delete them, or pass overwrite=True (pppkit-annotate overwrite=true)."
+            f"(e.g. {listed}). Delete them, or replace them: overwrite=True here, overwrite=true on the command line."
         )
     for scene, *_ in plans:
         for sub in (*_MAP_DIRS, ANNOTATE_DIR):
