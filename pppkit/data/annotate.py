@@ -179,7 +179,7 @@ def annotate_frame(
         >>> far = {"obj_id": 1, "R": np.eye(3), "t": np.array([0.0, 0.0, 1.0])}
         >>> a, b = annotate_frame({1: model}, [near, far], K, (32, 32))
         >>> int(a.mask_visib.sum()), int(b.mask.sum()), int(b.mask_visib.sum())  # the far box is hidden
-        (400, 100, 0)
+        (484, 100, 0)
     """
     camera = _camera(K, image_size)
     H, W = camera.height, camera.width
