@@ -19,7 +19,7 @@ from .camera import DEFAULT_CAMERA, Camera
 from .environment import Environment, ProceduralTexture, sample_environment, sample_texture
 from .materials import Material
 from .raycast import Body, MeshIntersector
-from .zoo import ObjectModel, get_object
+from .zoo import OBJECT_NAMES, ObjectModel, get_object
 
 __all__ = ["SCENE_ETA", "Scene", "SceneConfig", "Surface", "sample_scene", "upright_rotation"]
 
@@ -108,6 +108,9 @@ class SceneConfig:
             raise ValueError(f"rotation must be 'uniform' or 'upright', got {self.rotation!r}")
         if not -math.pi / 2 <= self.elevation[0] <= self.elevation[1] <= math.pi / 2:
             raise ValueError(f"elevation must be an increasing range in [-pi/2, pi/2], got {self.elevation}")
+        unknown = [c for c in self.companions if c not in OBJECT_NAMES]
+        if unknown:
+            raise ValueError(f"companions must be zoo names {OBJECT_NAMES}, got {unknown}")
 
 
 @dataclass

@@ -20,7 +20,7 @@ from pppkit.data import (
     write_bop_dataset,
     write_dataset,
 )
-from pppkit.sim import DEFAULT_CAMERA, get_object
+from pppkit.sim import DEFAULT_CAMERA, SceneConfig, get_object
 
 CUP, CAN = get_object("cup").obj_id, get_object("can").obj_id
 
@@ -130,3 +130,5 @@ def test_bop_errors(multi, tmp_path):
         bop_split(out, train_split="train_pbr")
     with pytest.raises(ValueError, match="split must be"):
         BopPolarDataset(out, "all")
+    with pytest.raises(ValueError, match="companions must be zoo names"):
+        SceneConfig(companions=("spoon",))
