@@ -364,6 +364,9 @@ def annotate_dataset(
 ) -> dict[str, Any]:
     """Write the maps and ``scene_gt_info.json`` of every frame of a dataset from its meshes and poses (resumable).
 
+    Frames whose record holds the same key (poses, ``K``, mesh files, settings) are skipped;
+    ``scene_gt_info.json`` is written afresh from the records at the end of every run.
+
     Args:
         root: the dataset. ``layout="pppkit"``: one folder per object (``root/<name>/``,
             ``scene_gt.json`` in metres); ``layout="bop"``: ``root/<split>/<scene_id:06d>/``
