@@ -41,8 +41,17 @@ from pppkit.sim import (
     sample_texture,
 )
 
+from .annotate import (
+    AnnotationModel,
+    InstanceMaps,
+    annotate_dataset,
+    annotate_frame,
+    compare_maps,
+    load_annotation_models,
+)
 from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
-from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
+from .bop import BOP_TARGETS, bop_split, load_bop_scene, load_bop_targets, write_bop_dataset
+from .bop_dataset import BopPolarDataset
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .fingerprint import (
     DatasetMismatchError,
@@ -60,15 +69,18 @@ from .writer import write_dataset, write_frame
 
 __all__ = [
     "AUGMENT_KEYS",
+    "AnnotationModel",
     "BOP_TARGETS",
     "DEFAULT_CAMERA",
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
     "SAMPLE_KEYS",
     "Body",
+    "BopPolarDataset",
     "Camera",
     "DatasetMismatchError",
     "EpochSampler",
+    "InstanceMaps",
     "Environment",
     "Frame",
     "Material",
@@ -84,7 +96,11 @@ __all__ = [
     "SceneConfig",
     "SimulatedPolarDataset",
     "add_sensor_noise",
+    "annotate_dataset",
+    "annotate_frame",
+    "bop_split",
     "cast_rays",
+    "compare_maps",
     "corner_normals",
     "decode_nocs",
     "decode_normals",
@@ -94,7 +110,9 @@ __all__ = [
     "fingerprint_hash",
     "fresnel_reflectance",
     "get_object",
+    "load_annotation_models",
     "load_bop_scene",
+    "load_bop_targets",
     "load_fingerprint",
     "load_split",
     "make_sample",
