@@ -45,6 +45,7 @@ from .augment import AUGMENT_KEYS, PhotometricAugment, add_sensor_noise
 from .bop import BOP_TARGETS, load_bop_scene, write_bop_dataset
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .fingerprint import (
+    FLOAT_RTOL,
     DatasetMismatchError,
     fingerprint_diff,
     fingerprint_hash,
@@ -91,6 +92,7 @@ __all__ = [
     "encode_nocs",
     "encode_normals",
     "fingerprint_diff",
+    "FLOAT_RTOL",
     "fingerprint_hash",
     "fresnel_reflectance",
     "get_object",

@@ -8,6 +8,11 @@ as ``{"hash": ..., "fingerprint": {...}}`` and refuses to add frames to a datase
 other settings (:class:`DatasetMismatchError` names the keys that differ). The number of frames is
 not part of it: rendering more frames with the same settings only adds frames.
 
+Across machines: a fingerprint holds settings, not rendered pixels, so a dataset rendered on one
+CPU is accepted on another (its frames may differ there in the last bits, docs/simulator.md,
+Reproducibility). Numbers compare within :data:`FLOAT_RTOL`, and the mesh hash rounds vertices to
+the nanometre; the stored ``hash`` is a label for reports, never compared.
+
 Objects are compared one by one: a root may hold several objects rendered by separate calls
 (each call's objects must match what the root holds for them; new objects are added).
 """
@@ -16,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -27,6 +33,7 @@ from pppkit.sim import RENDERER_VERSION, Camera, ObjectModel, SceneConfig
 
 __all__ = [
     "FINGERPRINT_FILE",
+    "FLOAT_RTOL",
     "DatasetMismatchError",
     "fingerprint_diff",
     "fingerprint_hash",
@@ -37,6 +44,9 @@ __all__ = [
 
 #: Name of the fingerprint file in a rendered dataset's root.
 FINGERPRINT_FILE = "fingerprint.json"
+#: Relative tolerance of numbers in :func:`fingerprint_diff`: a float that differs only in its last
+#: bits (computed on another CPU) is the same setting.
+FLOAT_RTOL = 1e-9
 
 
 class DatasetMismatchError(ValueError):
@@ -160,7 +170,17 @@ def _diff(a: Any, b: Any, prefix: str) -> list[str]:
             else:
                 out.extend(_diff(a[key], b[key], name + "."))
         return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        name = prefix.rstrip(".")
+        return [name] if any(_diff(x, y, name) for x, y in zip(a, b, strict=True)) else []
+    if _is_number(a) and _is_number(b):
+        # numbers computed on another CPU may differ in the last bits: that is not another setting
+        return [] if math.isclose(a, b, rel_tol=FLOAT_RTOL, abs_tol=1e-12) else [prefix.rstrip(".")]
     return [] if a == b else [prefix.rstrip(".")]
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def load_fingerprint(root: str | Path) -> dict[str, Any] | None:

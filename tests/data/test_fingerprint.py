@@ -159,3 +159,26 @@ def test_a_corrupt_fingerprint_file_is_named(tmp_path):
     (tmp_path / "fingerprint.json").write_text("{not json")
     with pytest.raises(DatasetMismatchError, match="fingerprint.json"):
         load_fingerprint(tmp_path)
+
+
+def _perturb_floats(value, factor):
+    """The JSON value with every float scaled by ``factor`` (what another CPU's last bits look like)."""
+    if isinstance(value, dict):
+        return {k: _perturb_floats(v, factor) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_perturb_floats(v, factor) for v in value]
+    return value * factor if isinstance(value, float) else value
+
+
+@pytest.mark.parametrize("factor, accepted", [(1 + 4e-16, True), (1 + 1e-12, True), (1 + 1e-6, False)])
+def test_a_dataset_from_another_cpu_is_not_refused_for_last_bit_floats(tmp_path, factor, accepted):
+    _render(tmp_path)
+    path = tmp_path / "fingerprint.json"
+    stored = json.loads(path.read_text())
+    stored["fingerprint"] = _perturb_floats(stored["fingerprint"], factor)
+    path.write_text(json.dumps(stored))
+    if accepted:
+        assert _render(tmp_path)["skipped"] == 2
+    else:
+        with pytest.raises(DatasetMismatchError, match="camera.fx"):
+            _render(tmp_path)
