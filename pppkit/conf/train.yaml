@@ -30,6 +30,7 @@ checkpoint:
   save_top_k: 1
   save_last: true
 resume: null           # checkpoint path to resume from exactly (step, optimizer, scheduler, loops)
+finite_check: true     # a non-finite loss or gradient stops training (FloatingPointError naming the step and frames)
 eval_after_fit: true   # evaluate the best checkpoint on the test split and write the report
 eval:
   split: test

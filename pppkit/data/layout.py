@@ -70,7 +70,8 @@ def read_image(path: str | Path) -> np.ndarray:
 
     Raises:
         FileNotFoundError: the file does not exist (message names it).
-        ValueError: the file cannot be decoded (corrupt / not an image).
+        ValueError: the file cannot be decoded (corrupt / not an image), or it decodes to floats
+            with NaN or infinite pixels (names the file, how many and the first one).
     """
     path = Path(path)
     if not path.is_file():
@@ -78,6 +79,13 @@ def read_image(path: str | Path) -> np.ndarray:
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ValueError(f"{path}: cannot decode image (corrupt or not a PNG)")
+    if img.dtype.kind == "f" and not np.isfinite(img).all():
+        bad = ~np.isfinite(img).reshape(img.shape[0], img.shape[1], -1).all(-1)
+        y, x = np.argwhere(bad)[0]
+        raise ValueError(
+            f"{path}: {int(bad.sum())} pixels are NaN or infinite (the first at row {y}, column {x}); "
+            "fix or remove this frame: non-finite pixels would turn the whole batch's training NaN"
+        )
     if img.ndim == 3:
         img = img[..., 2::-1] if img.shape[2] >= 3 else img
     return np.ascontiguousarray(img)

@@ -76,6 +76,18 @@ class PolarPriors(nn.Module):
     optical axis for every pixel, the classical assumption of shape from polarisation, whatever
     ``view_dirs`` are passed (so a model that always passes its rays switches by this argument).
 
+    Input values: intensities must be linear in the light, at any scale. AOLP, DOLP and the
+    normals are scale-free (ratios of Stokes components), so 0-1 floats, 0-255 floats of an 8-bit
+    camera or raw 16-bit counts give the same ones; only ``intensity`` scales with the input.
+    Negative intensities (dark-frame subtraction, noise) are used as they are, not clipped; a
+    pixel whose luminance ``S0`` is <= 0 gets DOLP 0 and AOLP 0 (its diffuse prior faces the
+    camera), and DOLP is clipped to [0, 1]. Non-finite values are not checked here (a check
+    would cost a device sync per call): a NaN or inf intensity makes that pixel's intensity
+    non-finite, and its DOLP and normals too (a luminance of -inf reads as a dark pixel: DOLP 0),
+    and leaves every other pixel unchanged (each pixel is computed on its own).
+    pppkit's readers refuse frames with non-finite pixels (:func:`pppkit.data.read_image`) and
+    training stops at a non-finite loss (:class:`pppkit.training.FiniteGuard`).
+
     Args:
         per_channel: return AOLP and DOLP per colour channel.
         angles: polariser angle of each quadruplet channel (radians); see stokes.mirror_angles.

@@ -14,6 +14,7 @@ from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from omegaconf import DictConfig
 
 from pppkit.config import plain
+from pppkit.training.finite import finite_guards
 
 __all__ = ["FinalCheckpoint", "LOGGER_REQUIREMENTS", "build_callbacks", "build_logger", "make_trainer"]
 
@@ -73,7 +74,7 @@ def make_trainer(
         **plain(cfg.trainer),
         default_root_dir=str(run_dir),
         logger=build_logger(cfg.get("logger"), run_dir),
-        callbacks=[*checkpoints, *build_callbacks(cfg.get("callbacks")), *callbacks],
+        callbacks=[*checkpoints, *finite_guards(cfg), *build_callbacks(cfg.get("callbacks")), *callbacks],
     )
     return trainer, best, last
 

@@ -167,6 +167,25 @@ def test_corrupt_png_names_file(small_dataset, tmp_path):
         ds[index]
 
 
+@pytest.mark.parametrize("value", [np.nan, np.inf])
+def test_a_frame_with_non_finite_pixels_is_an_error_naming_the_file(small_dataset, tmp_path, value):
+    import cv2
+
+    root = _copy(small_dataset, tmp_path / "ds")
+    bad = root / "cup" / "pol" / "000001_45.png"
+    img = read_image(bad).astype(np.float32) / 255.0  # a float image (e.g. a user's HDR frame)
+    img[3:7, 5:9] = value  # 16 bad pixels
+    tiff = tmp_path / "frame.tiff"
+    assert cv2.imwrite(str(tiff), img[..., ::-1])
+    os.replace(tiff, bad)  # OpenCV decodes by content, not by name
+    ds = PolarPoseDataset(root, "all", ["cup"], in_size=32, out_size=8)
+    index = next(i for i, f in enumerate(ds.frames) if f["im_id"] == 1)
+    with pytest.raises(
+        ValueError, match=r"000001_45.png: 16 pixels are NaN or infinite \(the first at row 3, column 5\)"
+    ):
+        ds[index]
+
+
 def test_missing_key_names_file(small_dataset, tmp_path):
     root = _copy(small_dataset, tmp_path / "ds")
     path = root / "can" / "scene_gt.json"

@@ -213,3 +213,48 @@ def test_first_compiled_call_is_announced_once(monkeypatch, caplog):
         PolarPriors(compile=False)(quad, 1.5)
     lines = [r.getMessage() for r in caplog.records if "compiling" in r.getMessage()]
     assert len(lines) == 1 and "first call takes ~10 s" in lines[0]
+
+
+def _quad(seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(2, 4, 3, 6, 6, generator=g, dtype=torch.float64) * 0.6 + 0.2
+
+
+@pytest.mark.parametrize("scale", [255.0, 65535.0])
+def test_aolp_dolp_and_normals_are_scale_free(scale):
+    quad = _quad()
+    a, b = PolarPriors(compile=False)(quad, eta=1.5), PolarPriors(compile=False)(quad * scale, eta=1.5)
+    for name in ("aolp", "dolp", "normals_diffuse", "normals_specular1", "normals_specular2"):
+        torch.testing.assert_close(getattr(b, name), getattr(a, name), rtol=1e-9, atol=1e-9)
+    torch.testing.assert_close(b.intensity, a.intensity * scale)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+def test_a_non_finite_intensity_spoils_only_its_own_pixel(value):
+    quad = _quad()
+    bad = quad.clone()
+    bad[1, 2, 0, 3, 4] = value
+    a, b = PolarPriors(compile=False)(quad, eta=1.5), PolarPriors(compile=False)(bad, eta=1.5)
+    assert not torch.isfinite(b.intensity[1, 0, 3, 4])
+    if value != -float("inf"):  # a luminance of -inf is a dark pixel: DOLP 0
+        assert not torch.isfinite(b.dolp[1, :, 3, 4]).all() and not torch.isfinite(b.normals[1, :, 3, 4]).all()
+    keep = torch.ones(2, 6, 6, dtype=torch.bool)
+    keep[1, 3, 4] = False
+    for name in b._fields:
+        got, want = getattr(b, name).movedim(1, -1)[keep], getattr(a, name).movedim(1, -1)[keep]
+        torch.testing.assert_close(got, want, rtol=0, atol=0)
+
+
+def test_negative_intensities_are_not_clipped_and_a_dark_pixel_is_unpolarised():
+    quad = _quad()
+    quad[0, 0, :, 1, 1] = -0.05  # one image below zero: used as it is
+    quad[0, :, :, 2, 2] = -0.3  # luminance S0 < 0
+    out = PolarPriors(compile=False)(quad, eta=1.5)
+    clipped = PolarPriors(compile=False)(quad.clamp(min=0), eta=1.5)
+    assert out.intensity[0, 0, 1, 1] < clipped.intensity[0, 0, 1, 1]
+    assert out.dolp[0, 0, 1, 1] != clipped.dolp[0, 0, 1, 1]
+    assert out.dolp[0, 0, 2, 2] == 0 and out.aolp[0, 0, 2, 2] == 0
+    assert out.dolp.min() >= 0 and out.dolp.max() <= 1
+    torch.testing.assert_close(
+        out.normals_diffuse[0, :, 2, 2].abs(), torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    )
