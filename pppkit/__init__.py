@@ -15,4 +15,7 @@ Subpackages (dependencies flow downwards only):
 - :mod:`pppkit.study` — a matrix of training runs through Hydra multirun, aggregated.
 """
 
+from pppkit._errors import UserError
+
 __version__ = "0.1.0"
+__all__ = ["UserError", "__version__"]

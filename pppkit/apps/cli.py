@@ -23,6 +23,9 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from pppkit._errors import UserError
+from pppkit.apps.errors import exit_on_user_error
+
 __all__ = ["CONFIG_PATH", "train", "evaluate", "render", "export"]
 
 CONFIG_PATH = "pkg://pppkit.conf"
@@ -33,6 +36,7 @@ def _run_dir() -> Path:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
+@exit_on_user_error
 def train(cfg: DictConfig) -> float | None:
     """Train PPP-Net (``conf/train.yaml``); returns the best monitored metric (for sweepers)."""
     from lightning.pytorch.utilities.rank_zero import rank_zero_only
@@ -48,11 +52,17 @@ def train(cfg: DictConfig) -> float | None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
+@exit_on_user_error
 def evaluate(cfg: DictConfig) -> float | None:
     """Evaluate a checkpoint (``conf/eval.yaml``); returns the primary solver's mean ADD(-S) recall at 0.1 d."""
     from pppkit.apps.evaluate import run_eval
     from pppkit.apps.summary import eval_summary, route_lightning_logs_to_root
 
+    if cfg.get("model") is not None:
+        raise UserError(
+            "pppkit-eval takes the model from the checkpoint (ckpt=...): drop the model=... override "
+            "(data.*, pnp.* and eval.* overrides apply)"
+        )
     route_lightning_logs_to_root()
     outcome = run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task))
     print(eval_summary(outcome))
@@ -60,6 +70,7 @@ def evaluate(cfg: DictConfig) -> float | None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="render")
+@exit_on_user_error
 def render(cfg: DictConfig) -> None:
     """Render a simulated dataset in the on-disk layout (``conf/render.yaml``)."""
     from pppkit.apps.data import run_render
@@ -68,6 +79,7 @@ def render(cfg: DictConfig) -> None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="export")
+@exit_on_user_error
 def export(cfg: DictConfig) -> None:
     """Export a checkpoint as ONNX / ``torch.export`` graphs (``conf/export.yaml``)."""
     from pppkit.apps.export import run_export

@@ -15,6 +15,7 @@ __all__ = [
     "DATAMODULE_EXCLUDE",
     "build_datamodule",
     "camera_from_config",
+    "check_data_root",
     "ensure_dataset",
     "object_info",
     "run_render",
@@ -79,10 +80,31 @@ def build_datamodule(data_cfg: Mapping[str, Any], in_size: int, out_size: int, s
     """:class:`~pppkit.data.PolarDataModule` from a ``data`` config and the model's ROI sizes."""
     from pppkit.data import PolarDataModule
 
-    cfg = plain(data_cfg)
+    cfg = check_data_root(plain(data_cfg))
     kwargs = {k: v for k, v in cfg.items() if k not in DATAMODULE_EXCLUDE}
     camera = camera_from_config(cfg.get("camera")) if cfg.get("root") is None else None
     return PolarDataModule(**kwargs, in_size=int(in_size), out_size=int(out_size), seed=int(seed), camera=camera)
+
+
+def check_data_root(cfg: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``cfg`` (a plain data config) when its ``root`` can be read; else a :class:`pppkit.UserError` naming the override.
+
+    A root is required and must be a folder unless the config renders into it (``render``) or
+    simulates on the fly (``root: null`` with a ``render``-less simulated config).
+    """
+    from pppkit._errors import UserError
+    from pppkit.apps.errors import command_name
+
+    root = cfg.get("root")
+    fix = f"{command_name()} data=layout data.root=/path/to/dataset"
+    if root == "???":  # plain() keeps a mandatory value unset as its marker
+        raise UserError(f"data.root is required: {fix}")
+    if root is not None and not cfg.get("render") and not Path(root).is_dir():
+        raise UserError(
+            f"data.root={root}: the folder does not exist; point data.root at a dataset in the PPP-Net "
+            f"layout ({fix}), or render one with pppkit-render"
+        )
+    return cfg
 
 
 def object_info(datamodule: Any) -> list[dict[str, Any]]:

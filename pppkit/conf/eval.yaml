@@ -10,6 +10,7 @@
 defaults:
   - data: simulated
   - pnp: patch
+  - model: null        # never set: the model comes from the checkpoint (model=... is refused, saying so)
   - _self_
 
 ckpt: ???              # path to a pppkit checkpoint (best.ckpt / last.ckpt)

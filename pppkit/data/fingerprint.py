@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from pppkit._errors import UserError
 from pppkit.sim import RENDERER_VERSION, Camera, ObjectModel, SceneConfig
 
 __all__ = [
@@ -49,7 +50,7 @@ FINGERPRINT_FILE = "fingerprint.json"
 FLOAT_RTOL = 1e-9
 
 
-class DatasetMismatchError(ValueError):
+class DatasetMismatchError(UserError):
     """A dataset on disk was rendered with other settings than the ones asked for (or with unknown ones)."""
 
 

@@ -135,7 +135,10 @@ def load_split(root: str | Path) -> dict[str, Any]:
     """
     path = Path(root) / "split.json"
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: split file not found (write it, or use split='all')")
+        raise FileNotFoundError(
+            f"{path}: split file not found: {path.parent} is not a dataset in the PPP-Net layout, or one without "
+            "split.json (pppkit-render and write_dataset write it; PolarPoseDataset(..., split='all') reads every frame)"
+        )
     try:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:

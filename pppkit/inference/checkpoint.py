@@ -10,6 +10,7 @@ from typing import Any
 
 import torch
 
+from pppkit._errors import UserError
 from pppkit.models import PPPNet
 
 __all__ = ["NET_PREFIX", "CheckpointError", "load_checkpoint", "net_from_checkpoint"]
@@ -18,7 +19,7 @@ __all__ = ["NET_PREFIX", "CheckpointError", "load_checkpoint", "net_from_checkpo
 NET_PREFIX = "net."
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError):
     """A file that cannot be read as a pppkit checkpoint (corrupt, truncated, unsafe or of another program)."""
 
 

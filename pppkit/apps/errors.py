@@ -1,0 +1,60 @@
+"""User errors at the command line: the message and exit status 2, no traceback (``HYDRA_FULL_ERROR=1`` keeps it).
+
+:func:`exit_on_user_error` wraps a CLI's task function (inside ``hydra.main``, which would
+otherwise print a traceback and exit 1). A user error is a :class:`pppkit.UserError` (its
+subclasses :class:`~pppkit.data.DatasetMismatchError` and :class:`~pppkit.inference.CheckpointError`
+included), a mandatory config value left unset (``???``: the message names the override), or
+a file named on the command line that does not exist (``FileNotFoundError``, whose messages name
+the file). Anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+from omegaconf.errors import MissingMandatoryValue
+
+from pppkit._errors import UserError
+
+__all__ = ["command_name", "exit_on_user_error", "missing_value_message"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+EXIT_USER_ERROR = 2
+
+
+def command_name() -> str:
+    """The command being run (``pppkit-train``, ...; ``pppkit-train`` outside a pppkit command)."""
+    name = Path(sys.argv[0]).name if sys.argv else ""
+    return name if name.startswith("pppkit-") else "pppkit-train"
+
+
+def missing_value_message(key: str) -> str:
+    """What to say about a mandatory config value left unset.
+
+    Example:
+        >>> missing_value_message("ckpt").split(":")[0]
+        'ckpt is required'
+    """
+    return f"{key} is required: {command_name()} {key}=..."
+
+
+def exit_on_user_error(main: F) -> F:
+    """Wrap a CLI task function: a user error prints ``<command>: error: <message>`` on stderr and exits 2."""
+
+    @functools.wraps(main)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return main(*args, **kwargs)
+        except (UserError, MissingMandatoryValue, FileNotFoundError) as err:
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            message = missing_value_message(err.full_key) if isinstance(err, MissingMandatoryValue) else str(err)
+            print(f"{command_name()}: error: {message}", file=sys.stderr)
+            sys.exit(EXIT_USER_ERROR)
+
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,60 @@
+"""User errors at the command line: one message naming the fix, exit status 2, no traceback (HYDRA_FULL_ERROR=1 keeps it)."""
+
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from pppkit import UserError
+from pppkit.apps import cli
+
+
+COMMANDS = {"train": "pppkit-train", "evaluate": "pppkit-eval"}
+
+
+def _main(entry: str, args: list[str], monkeypatch, tmp_path):
+    """Run a CLI in this process as its console script would (Hydra's run directory under ``tmp_path``)."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [COMMANDS[entry], *args, "hydra.run.dir=run", "hydra/job_logging=none"])
+    return getattr(cli, entry)()
+
+
+@pytest.mark.parametrize(
+    ("entry", "args", "message"),
+    [
+        ("train", ["data=layout"], "data.root is required: pppkit-train data=layout data.root=/path/to/dataset\n"),
+        (
+            "train",
+            ["data=layout", "data.root=/no/such/dataset"],
+            "data.root=/no/such/dataset: the folder does not exist; point data.root at a dataset",
+        ),
+        ("evaluate", ["ckpt=x.ckpt", "model=pppnet"], "pppkit-eval takes the model from the checkpoint"),
+        ("evaluate", [], "ckpt is required: pppkit-eval ckpt=..."),
+        ("evaluate", ["ckpt=/no/such.ckpt"], "checkpoint not found: /no/such.ckpt"),
+    ],
+)
+def test_a_user_error_prints_the_fix_and_exits_2_without_a_traceback(
+    entry, args, message, monkeypatch, tmp_path, capsys
+):
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    with pytest.raises(SystemExit) as exit_info:
+        _main(entry, args, monkeypatch, tmp_path)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"{COMMANDS[entry]}: error: ") and message in err, err
+    assert "Traceback" not in err
+
+
+def test_hydra_full_error_keeps_the_traceback(monkeypatch, tmp_path):
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    with pytest.raises(UserError, match="data.root is required"):
+        _main("train", ["data=layout"], monkeypatch, tmp_path)
+
+
+def test_the_dataset_errors_are_user_errors():
+    from pppkit.data import DatasetMismatchError
+    from pppkit.inference import CheckpointError
+
+    assert issubclass(DatasetMismatchError, UserError) and issubclass(CheckpointError, UserError)
+    assert issubclass(UserError, ValueError)
