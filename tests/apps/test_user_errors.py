@@ -9,7 +9,6 @@ import pytest
 from pppkit import UserError
 from pppkit.apps import cli
 
-
 COMMANDS = {"train": "pppkit-train", "evaluate": "pppkit-eval"}
 
 
