@@ -80,7 +80,7 @@ def render_fingerprint(
     camera: Camera,
     config: SceneConfig,
     seed: int,
-    split: float,
+    train_fraction: float,
     val_fraction: float,
     write_depth: bool,
 ) -> dict[str, Any]:
@@ -89,7 +89,8 @@ def render_fingerprint(
     Args:
         objects: the rendered objects.
         camera: the camera; config: the scene and sensor config.
-        seed: the render seed; split / val_fraction: the split fractions of :func:`~pppkit.data.splits.make_split`.
+        seed: the render seed; train_fraction / val_fraction: the split fractions of
+            :func:`~pppkit.data.splits.make_split` (the share of frames for training, then of those for validation).
         write_depth: whether ``depth/`` is written.
 
     Returns:
@@ -108,7 +109,7 @@ def render_fingerprint(
             "camera": asdict(camera),
             "scene": asdict(config),
             "seed": int(seed),
-            "split": {"train_fraction": float(split), "val_fraction": float(val_fraction)},
+            "split": {"train_fraction": float(train_fraction), "val_fraction": float(val_fraction)},
             "write_depth": bool(write_depth),
             "objects": {obj.name: _object_entry(obj) for obj in objects},
         }

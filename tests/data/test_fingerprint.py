@@ -182,3 +182,12 @@ def test_a_dataset_from_another_cpu_is_not_refused_for_last_bit_floats(tmp_path,
     else:
         with pytest.raises(DatasetMismatchError, match="camera.fx"):
             _render(tmp_path)
+
+
+def test_render_fingerprint_names_the_training_fraction():
+    from pppkit.data import SceneConfig, render_fingerprint
+
+    fp = render_fingerprint(
+        [get_object("can")], CAM, SceneConfig(), 0, train_fraction=0.3, val_fraction=0.2, write_depth=True
+    )
+    assert fp["split"] == {"train_fraction": 0.3, "val_fraction": 0.2}
