@@ -248,10 +248,13 @@ def _ddp_worker(rank, world, port, out):
 @pytest.mark.slow
 def test_ddp_reduction_gloo(tmp_path):
     import torch.multiprocessing as mp
+    from spawn_entry import run
 
     out = tmp_path / "ddp.json"
-    # fork: the test module (imported by path, --import-mode=importlib) cannot be re-imported by spawned children.
-    mp.start_processes(_ddp_worker, args=(2, _free_port(), str(out)), nprocs=2, join=True, start_method="fork")
+    # spawn, not fork: a forked child inherits the parent's started thread pools (OpenMP, gloo) and can
+    # deadlock on their locks; spawned children load this module from its file (spawn_entry.run)
+    args = (__file__, "_ddp_worker", 2, _free_port(), str(out))
+    mp.start_processes(run, args=args, nprocs=2, join=True, start_method="spawn")
     data = _data()
     ref = PoseEvaluator()
     _feed(ref, data, "patch", N, order=torch.cat([torch.arange(N)[0::2], torch.arange(N)[1::2]]))
