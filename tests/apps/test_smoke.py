@@ -13,6 +13,7 @@ from lit_support import TINY, compose
 from pppkit.apps.data import build_datamodule
 from pppkit.apps.evaluate import run_eval
 from pppkit.apps.train import run_train
+from pppkit.config import plain
 from pppkit.data import load_split
 from pppkit.inference.predictor import Predictor
 from pppkit.io import read_bop_results
@@ -36,9 +37,18 @@ DATA = [
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("smoke")
     data = [*DATA, f"data.root={root / 'data'}"]
-    cfg = compose("train", [*TINY, *data, "trainer.max_steps=2", "trainer.check_val_every_n_epoch=1", "optim.lr=1e-3"])
+    # the documented end-to-end check (experiment=smoke), with fewer frames and steps
+    smoke = ["experiment=smoke", "data.render.num_frames=8", "data.batch_size=2", f"data.root={root / 'data'}"]
+    cfg = compose("train", [*TINY, *smoke, "trainer.max_steps=2", "trainer.val_check_interval=2", "optim.lr=1e-3"])
+    assert plain(cfg.data) == plain(compose("train", [*TINY, *data]).data)  # what the eval tests below compose
     out = run_train(cfg, root / "train")
     return root, data, out
+
+
+def test_the_smoke_preset_is_a_short_end_to_end_run():
+    cfg = compose("train", ["experiment=smoke"])
+    assert cfg.model.in_size == 64 and cfg.trainer.max_steps == 40 and cfg.data.render.num_frames == 24
+    assert list(cfg.pnp.methods) == ["patch", "ransac"] and cfg.eval_after_fit
 
 
 def test_train_then_eval_writes_every_file(trained):
