@@ -25,6 +25,7 @@ from omegaconf import DictConfig
 
 from pppkit._errors import UserError
 from pppkit.apps.errors import exit_on_user_error
+from pppkit.apps.verbosity import quiet_unless_verbose
 
 __all__ = ["CONFIG_PATH", "train", "evaluate", "render", "export"]
 
@@ -37,26 +38,28 @@ def _run_dir() -> Path:
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
 @exit_on_user_error
+@quiet_unless_verbose
 def train(cfg: DictConfig) -> float | None:
     """Train PPP-Net (``conf/train.yaml``); returns the best monitored metric (for sweepers)."""
     from lightning.pytorch.utilities.rank_zero import rank_zero_only
 
-    from pppkit.apps.summary import route_lightning_logs_to_root, train_summary
+    from pppkit.apps.summary import emit_summary, route_lightning_logs_to_root, train_summary
     from pppkit.apps.train import run_train
 
     route_lightning_logs_to_root()
     outcome = run_train(cfg, _run_dir())
     if rank_zero_only.rank == 0:  # one summary, not one per DDP process
-        print(train_summary(outcome))
+        emit_summary(train_summary(outcome))
     return outcome.best_score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
 @exit_on_user_error
+@quiet_unless_verbose
 def evaluate(cfg: DictConfig) -> float | None:
     """Evaluate a checkpoint (``conf/eval.yaml``); returns the primary solver's mean ADD(-S) recall at 0.1 d."""
     from pppkit.apps.evaluate import run_eval
-    from pppkit.apps.summary import eval_summary, route_lightning_logs_to_root
+    from pppkit.apps.summary import emit_summary, eval_summary, route_lightning_logs_to_root
 
     if cfg.get("model") is not None:
         raise UserError(
@@ -65,12 +68,13 @@ def evaluate(cfg: DictConfig) -> float | None:
         )
     route_lightning_logs_to_root()
     outcome = run_eval(cfg, _run_dir(), overrides=list(HydraConfig.get().overrides.task))
-    print(eval_summary(outcome))
+    emit_summary(eval_summary(outcome))
     return outcome.score
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="render")
 @exit_on_user_error
+@quiet_unless_verbose
 def render(cfg: DictConfig) -> None:
     """Render a simulated dataset in the on-disk layout (``conf/render.yaml``)."""
     from pppkit.apps.data import run_render
@@ -80,6 +84,7 @@ def render(cfg: DictConfig) -> None:
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="export")
 @exit_on_user_error
+@quiet_unless_verbose
 def export(cfg: DictConfig) -> None:
     """Export a checkpoint as ONNX / ``torch.export`` graphs (``conf/export.yaml``)."""
     from pppkit.apps.export import run_export

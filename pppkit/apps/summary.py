@@ -9,7 +9,7 @@ if TYPE_CHECKING:
     from pppkit.apps.train import TrainOutcome
     from pppkit.reporting.evaluation import EvalOutcome
 
-__all__ = ["eval_summary", "route_lightning_logs_to_root", "train_summary"]
+__all__ = ["emit_summary", "eval_summary", "figure", "route_lightning_logs_to_root", "train_summary"]
 
 
 def _headline(outcome: EvalOutcome) -> list[str]:
@@ -43,11 +43,34 @@ def eval_summary(outcome: EvalOutcome) -> str:
     return "\n".join(["pppkit-eval done", *_headline(outcome)])
 
 
+def figure(key: str, value: float) -> str:
+    """A logged figure with its unit: recalls (``add_s@``, ``mssd``, ``mspd``, ``iou``) in %, the rest as logged.
+
+    Example:
+        >>> figure("val/patch/add_s@0.1d", 0.42), figure("val/loss", 1.23456)
+        ('42.0 %', '1.2346')
+    """
+    name = key.rsplit("/", 1)[-1]
+    if name.startswith(("add_s@", "mssd", "mspd", "iou")) or name.startswith("acc"):
+        return f"{100.0 * value:.1f} %"
+    return f"{value:.4f}"
+
+
+def emit_summary(text: str) -> None:
+    """Print a command's final summary and write it to the run's log file too (Hydra's job log, when there is one)."""
+    print(text)
+    record = logging.LogRecord("pppkit", logging.INFO, __file__, 0, text, None, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
+
+
 def train_summary(outcome: TrainOutcome) -> str:
     """Summary of a training run: steps, the checkpoint chosen, and the test evaluation's headline (if run)."""
     lines = [f"pppkit-train done: {outcome.global_step} steps, run directory {outcome.run_dir}"]
     if outcome.best_ckpt is not None:
-        score = "" if outcome.best_score is None else f" (validation {outcome.best_score:.4f})"
+        monitor = getattr(outcome, "monitor", None) or "validation"
+        score = "" if outcome.best_score is None else f" ({monitor} {figure(monitor, outcome.best_score)})"
         lines.append(f"  best checkpoint: {outcome.best_ckpt}{score}")
     elif outcome.last_ckpt is not None:
         lines.append(f"  last checkpoint: {outcome.last_ckpt}")

@@ -34,6 +34,7 @@ class TrainOutcome:
     global_step: int
     trainer_metrics: dict[str, torch.Tensor] = field(default_factory=dict)
     eval: EvalOutcome | None = None
+    monitor: str | None = None  # the validation figure that chose best_ckpt (best_score)
 
 
 def _existing(path: str, fallback: Path) -> Path | None:
@@ -96,6 +97,7 @@ def run_train(
         None if score is None else float(score),
         trainer.global_step,
         dict(trainer.callback_metrics),
+        monitor=cfg.checkpoint.monitor,
     )
     ckpt = best or last
     metrics_csv = run_dir / "logs" / "metrics.csv"

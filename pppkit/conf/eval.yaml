@@ -25,6 +25,8 @@ eval:
   sheet: 4
   bop_dataset: ${data.name}  # BOP files pppnet-{patch,ransac}_<this, letters and digits kept>-<split>.csv
 
+verbose: false          # true: third-party INFO logging too (onnx_ir, onnxscript, Lightning's device lines)
+
 hydra:
   run:
     dir: outputs/eval/${now:%Y-%m-%d_%H-%M-%S}

@@ -10,6 +10,8 @@ check: true            # compare each graph with eager PyTorch on example ROIs (
 check_batch: 3         # ROIs in that comparison
 seed: 0
 
+verbose: false          # true: third-party INFO logging too (onnx_ir, onnxscript, Lightning's device lines)
+
 hydra:
   run:
     dir: outputs/export/${now:%Y-%m-%d_%H-%M-%S}

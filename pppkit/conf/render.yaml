@@ -6,6 +6,8 @@ defaults:
   - data: simulated
   - _self_
 
+verbose: false          # true: third-party INFO logging too (onnx_ir, onnxscript, Lightning's device lines)
+
 hydra:
   run:
     dir: outputs/render/${now:%Y-%m-%d_%H-%M-%S}

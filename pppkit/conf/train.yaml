@@ -40,6 +40,8 @@ eval:
   sheet: 4             # pictures: input / priors / normals / NOCS sheet for this many ROIs
   bop_dataset: ${data.name}  # BOP files pppnet-{patch,ransac}_<this, letters and digits kept>-<split>.csv
 
+verbose: false          # true: third-party INFO logging too (onnx_ir, onnxscript, Lightning's device lines)
+
 hydra:
   run:
     dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}
@@ -48,3 +50,6 @@ hydra:
     subdir: ${hydra.job.num}          # the overrides of each job: <subdir>/.hydra/overrides.yaml
   job:
     chdir: false
+  callbacks:
+    sweep_table:                      # a multirun writes <sweep dir>/summary.md: one row per job
+      _target_: pppkit.apps.sweep.SweepTable

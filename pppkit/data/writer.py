@@ -360,7 +360,8 @@ def write_dataset(
                 skipped += 1
             else:
                 todo.append((k, im_id))
-    bar = tqdm(total=len(todo), desc="render", unit="frame", disable=not progress)
+    # nothing to render (a finished dataset): no empty "render: 0frame" bar
+    bar = tqdm(total=len(todo), desc="render", unit="frame", disable=not progress or not todo)
     init = (objs, camera, config, seed, str(root), write_depth)
     if workers == 0 or len(todo) <= 1:
         _init_worker(*init)

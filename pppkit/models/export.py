@@ -12,6 +12,7 @@ and a deployment must feed the same kind of inputs (``eta > 1``, positive ROI si
 from __future__ import annotations
 
 import copy
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -206,7 +207,9 @@ def export_onnx(
     graph, args = _prepare(net, inputs)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with torch.no_grad():
+    with torch.no_grad(), warnings.catch_warnings():
+        # every input's batch axis is the one shared Dim on purpose: the exporter warns for each repeat
+        warnings.filterwarnings("ignore", message="# The axis name: batch will not be used", category=UserWarning)
         torch.onnx.export(
             graph,
             args,
@@ -258,6 +261,6 @@ def max_abs_differences(net: PPPNet, outputs: Sequence[Any], inputs: Mapping[str
         reference = PoseGraph(net)(*(inputs[k] for k in INPUT_NAMES))
     diffs = {}
     for name, got, want in zip(names, outputs, reference):
-        got = torch.as_tensor(got)
+        got = torch.as_tensor(got).detach()  # a torch.export module's outputs carry requires_grad
         diffs[name] = float((got - want).abs().max()) if got.shape == want.shape else float("nan")
     return diffs

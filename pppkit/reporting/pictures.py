@@ -80,12 +80,55 @@ def project_box(R: Tensor, t: Tensor, extents: Tensor, K: Tensor) -> Tensor:
     return torch.where(z > 1e-9, uv, torch.full_like(uv, float("nan")))
 
 
-def _draw_box(image: np.ndarray, uv: np.ndarray, colour: tuple[int, int, int], thickness: int) -> None:
-    if not np.isfinite(uv).all():
-        return
-    pts = np.round(uv).astype(np.int64)
+#: Nearest depth (metres) a box edge is drawn at: the part of an edge behind it is cut off.
+NEAR = 1e-3
+
+
+def _clip_segment(p: np.ndarray, q: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of the 2D segment ``p``-``q`` inside the image ``[0, width - 1] x [0, height - 1]`` (Liang-Barsky), or None."""
+    lo, hi = 0.0, 1.0
+    d = q - p
+    for delta, start, limit in ((d[0], p[0], width - 1.0), (d[1], p[1], height - 1.0)):
+        for num, den in ((start, -delta), (limit - start, delta)):  # start + s delta >= 0, <= limit
+            if den == 0:
+                if num < 0:
+                    return None
+                continue
+            r = num / den
+            if den < 0:
+                lo = max(lo, r)
+            else:
+                hi = min(hi, r)
+    return (p + lo * d, p + hi * d) if lo <= hi else None
+
+
+def _draw_box(image: np.ndarray, X: np.ndarray, K: np.ndarray, colour: tuple[int, int, int], thickness: int) -> str:
+    """Draw the box with camera-frame corners ``X (8, 3)``, each edge cut at :data:`NEAR` and clipped to the image.
+
+    Returns ``"inside"`` (all of it drawn), ``"clipped"`` (part of it outside the image or behind
+    the camera) or ``"outside"`` (none of it in the image).
+    """
+    h, w = image.shape[:2]
+    drawn, whole = 0, True
     for a, b in _EDGES:
-        cv2.line(image, tuple(int(v) for v in pts[a]), tuple(int(v) for v in pts[b]), colour, thickness, cv2.LINE_AA)
+        A, B = X[a], X[b]
+        if A[2] < NEAR and B[2] < NEAR:
+            whole = False
+            continue
+        if A[2] < NEAR or B[2] < NEAR:  # move the end behind the camera onto the near plane
+            whole = False
+            s = (NEAR - A[2]) / (B[2] - A[2])
+            A, B = (A + s * (B - A), B) if A[2] < NEAR else (A, A + s * (B - A))
+        p, q = (K @ A)[:2] / (K @ A)[2], (K @ B)[:2] / (K @ B)[2]
+        seg = _clip_segment(p, q, w, h)
+        if seg is None:
+            whole = False
+            continue
+        whole = whole and np.allclose(seg[0], p) and np.allclose(seg[1], q)
+        u, v = (tuple(int(c) for c in np.round(e)) for e in seg)
+        cv2.line(image, u, v, colour, thickness, cv2.LINE_AA)
+        drawn += 1
+    return "outside" if drawn == 0 else "inside" if whole else "clipped"
 
 
 def to_display(intensity: Tensor) -> np.ndarray:
@@ -127,15 +170,26 @@ def draw_box_overlay(
         extents: :math:`(3,)`.
         R_gt, t_gt, R_pred, t_pred: :math:`(3, 3)`, :math:`(3,)` poses (a NaN prediction draws nothing).
 
+    A far-off pose is drawn clipped to the image (edges behind the camera cut at :data:`NEAR`), and
+    a note in the box's colour says "pred box partly outside" or "pred box outside the image".
+
     Returns:
         ``(H, W, 3)`` uint8 with both boxes.
     """
     out = image.copy()
     thickness = max(1, round(image.shape[0] / 160))
-    uv_gt = project_box(R_gt[None], t_gt[None], extents[None], K[None])[0].detach().cpu().numpy()
-    uv_pred = project_box(R_pred[None], t_pred[None], extents[None], K[None])[0].detach().cpu().numpy()
-    _draw_box(out, uv_gt, GT_COLOUR, thickness)
-    _draw_box(out, uv_pred, PRED_COLOUR, thickness)
+    Kn = K.detach().cpu().double().numpy()
+    for R, t, colour, who in ((R_gt, t_gt, GT_COLOUR, "GT"), (R_pred, t_pred, PRED_COLOUR, "pred")):
+        X = (box_corners(extents[None]) @ R[None].transpose(-1, -2) + t[None, None, :])[0]
+        X = X.detach().cpu().double().numpy()
+        if not np.isfinite(X).all():
+            continue  # no pose: the title says so
+        status = _draw_box(out, X, Kn, colour, thickness)
+        if status != "inside":  # a far-off pose: say that its box is cut off, or not in the picture at all
+            note = f"{who} box {'partly outside' if status == 'clipped' else 'outside the image'}"
+            scale = max(0.3, image.shape[0] / 400)
+            y = image.shape[0] - 4 - (14 * scale * (who == "GT"))
+            cv2.putText(out, note, (3, int(y)), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
     return out
 
 

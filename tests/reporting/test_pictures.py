@@ -56,3 +56,28 @@ def test_recall_table_side_by_side():
     lines = recall_table(m, ["patch", "ransac"]).splitlines()
     assert lines[0].startswith("| object | Patch-PnP 0.02d | Patch-PnP 0.05d | Patch-PnP 0.1d | RANSAC-PnP 0.02d")
     assert lines[2] == "| can | 10.0 | 20.0 | 30.0 | 0.0 | 50.0 | – |"
+
+
+def _overlay_with_prediction(t_pred, size=160):
+    K = torch.tensor([[200.0, 0, size / 2], [0, 200.0, size / 2], [0, 0, 1]])
+    image = np.zeros((size, size, 3), np.uint8)
+    extents = torch.full((3,), 0.1)
+    return draw_box_overlay(image, K, extents, torch.eye(3), torch.tensor([0.0, 0.0, 0.5]), torch.eye(3), t_pred)
+
+
+def _blue(out):
+    return (out[..., 2] > 200) & (out[..., 1] < 150)
+
+
+def test_a_prediction_that_straddles_the_camera_is_drawn_clipped_and_said_so():
+    inside = _overlay_with_prediction(torch.tensor([0.0, 0.0, 0.5]))
+    near = _overlay_with_prediction(torch.tensor([0.02, 0.0, 0.01]))  # half the box behind the camera
+    assert _blue(inside).any() and _blue(near).sum() > 50
+    # the note sits in the bottom rows, where the centred boxes do not reach
+    assert not _blue(inside)[-20:, :60].any() and _blue(near)[-20:, :60].any()
+
+
+def test_a_prediction_outside_the_image_is_said_to_be_outside():
+    out = _overlay_with_prediction(torch.tensor([5.0, 0.0, 0.5]))  # far to the side
+    blue = _blue(out)
+    assert blue.any() and blue[:-20].sum() == 0  # only the note is blue
