@@ -10,6 +10,7 @@
 defaults:
   - data: simulated
   - pnp: patch
+  - model: null        # never set: the model comes from the checkpoint (model=... is refused, saying so)
   - _self_
 
 ckpt: ???              # path to a pppkit checkpoint (best.ckpt / last.ckpt)
@@ -24,6 +25,8 @@ eval:
   overlays: 8
   sheet: 4
   bop_dataset: ${data.name}  # BOP files pppnet-{patch,ransac}_<this, letters and digits kept>-<split>.csv
+
+verbose: false          # true: third-party INFO logging too (onnx_ir, onnxscript, Lightning's device lines)
 
 hydra:
   run:

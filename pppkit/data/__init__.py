@@ -54,6 +54,7 @@ from .bop import BOP_TARGETS, bop_split, load_bop_scene, load_bop_targets, write
 from .bop_dataset import BopPolarDataset
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .fingerprint import (
+    FLOAT_RTOL,
     DatasetMismatchError,
     fingerprint_diff,
     fingerprint_hash,
@@ -107,6 +108,7 @@ __all__ = [
     "encode_nocs",
     "encode_normals",
     "fingerprint_diff",
+    "FLOAT_RTOL",
     "fingerprint_hash",
     "fresnel_reflectance",
     "get_object",

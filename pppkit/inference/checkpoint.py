@@ -10,6 +10,7 @@ from typing import Any
 
 import torch
 
+from pppkit._errors import UserError
 from pppkit.config import instantiate_trusted
 from pppkit.models import PoseModel
 
@@ -19,7 +20,7 @@ __all__ = ["NET_PREFIX", "CheckpointError", "load_checkpoint", "load_weights", "
 NET_PREFIX = "net."
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError):
     """A file that cannot be read as a pppkit checkpoint (corrupt, truncated, unsafe or of another program)."""
 
 
