@@ -66,6 +66,9 @@ class PolarDataModule(LightningDataModule):
             ``num_workers > 0`` each worker gets ``cache_bytes // num_workers`` and keeps its cache
             across epochs only with ``persistent_workers`` (otherwise the cache is refilled every
             epoch and brings nothing); with ``num_workers=0`` it lives in the main process.
+        targets: the output-grid ground truth: ``"coverage"`` (each cell's covered area fraction,
+            coverage-weighted NOCS / normals) or ``"nearest"`` (the cell centre's mask pixel);
+            :class:`~pppkit.data.RoiConfig`.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
@@ -106,6 +109,7 @@ class PolarDataModule(LightningDataModule):
         cache_bytes: int = 4 * 2**30,
         augment: Mapping[str, Any] | None = None,
         etas: float | Mapping[str, float] | None = None,
+        targets: str = "coverage",
     ) -> None:
         super().__init__()
         if etas is not None and root is None:
@@ -137,7 +141,7 @@ class PolarDataModule(LightningDataModule):
             bool(pin_memory),
             int(seed),
         )
-        self.roi = RoiConfig(self.in_size, self.out_size, padding, tuple(zoom_scale), zoom_shift, bbox_jitter)
+        self.roi = RoiConfig(self.in_size, self.out_size, padding, tuple(zoom_scale), zoom_shift, bbox_jitter, targets)
         self.num_points = int(num_points)
         self.test_bbox, self.val_split = test_bbox, val_split
         self.test_detections = None if test_detections is None else str(test_detections)

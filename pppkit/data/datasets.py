@@ -3,7 +3,8 @@
 Both datasets turn a full frame (quadruplet, visible mask, normals, NOCS, pose, K, box) into an
 ROI sample with :func:`make_sample`: a square ROI around the box (dynamic zoom-in when training,
 the GT or detected box with optional jitter at test), the quadruplet cropped to ``in_size``, the
-targets cropped to ``out_size`` (NOCS/normals averaged over valid pixels only), the ROI's own
+targets made at ``out_size`` (by default each cell's covered fraction and coverage-weighted
+NOCS/normals; :attr:`~pppkit.data.RoiConfig.targets`), the ROI's own
 intrinsics, the 2D coordinate map, allocentric rotation, SITE, model points and padded symmetries.
 """
 
@@ -72,8 +73,9 @@ class _RoiDataset(Dataset):
         bbox_jitter: float,
         seed: int,
         augment: PhotometricAugment | Mapping[str, Any] | None = None,
+        targets: str = "coverage",
     ) -> None:
-        self.roi = RoiConfig(in_size, out_size, padding, zoom_scale, zoom_shift, bbox_jitter)
+        self.roi = RoiConfig(in_size, out_size, padding, zoom_scale, zoom_shift, bbox_jitter, targets)
         self.train, self.seed = bool(train), int(seed)
         if augment is not None and not self.train:
             raise ValueError("augment applies to training samples only, got an augment with train=False")
@@ -181,6 +183,7 @@ class PolarPoseDataset(_RoiDataset):
             warning; listed in ``.skipped``).
         cache_bytes: byte budget of the in-memory cache of decoded frames (0 = off), or a
             :class:`~pppkit.data.cache.FrameCache` to share with other datasets.
+        targets: ``"coverage"`` or ``"nearest"`` output-grid targets (:class:`~pppkit.data.RoiConfig`).
 
     Frame cache: each sample reads only the window of its frame that any ROI of it can reach
     (:func:`roi_window`), as stored in the PNGs (uint8 / uint16); with ``cache_bytes`` these
@@ -219,6 +222,7 @@ class PolarPoseDataset(_RoiDataset):
         sym_max_step: float = 0.01,
         min_visib_fract: float = 0.0,
         cache_bytes: int | FrameCache = 0,
+        targets: str = "coverage",
     ) -> None:
         super().__init__(
             in_size,
@@ -230,6 +234,7 @@ class PolarPoseDataset(_RoiDataset):
             bbox_jitter,
             seed,
             augment=augment,
+            targets=targets,
         )
         self.root = Path(root)
         if not self.root.is_dir():
@@ -462,6 +467,7 @@ class SimulatedPolarDataset(_RoiDataset):
             :class:`~pppkit.data.augment.PhotometricAugment`, its config mapping, or ``None``.
         num_points: model points per object.
         sym_max_step: continuous symmetry discretisation.
+        targets: ``"coverage"`` or ``"nearest"`` output-grid targets (:class:`~pppkit.data.RoiConfig`).
 
     Example:
         >>> from pppkit.sim import DEFAULT_CAMERA
@@ -489,8 +495,20 @@ class SimulatedPolarDataset(_RoiDataset):
         augment: PhotometricAugment | Mapping[str, Any] | None = None,
         num_points: int = 1000,
         sym_max_step: float = 0.01,
+        targets: str = "coverage",
     ) -> None:
-        super().__init__(in_size, out_size, padding, train, zoom_scale, zoom_shift, bbox_jitter, seed, augment=augment)
+        super().__init__(
+            in_size,
+            out_size,
+            padding,
+            train,
+            zoom_scale,
+            zoom_shift,
+            bbox_jitter,
+            seed,
+            augment=augment,
+            targets=targets,
+        )
         if length < 0:
             raise ValueError(f"length must be >= 0, got {length}")
         self.objects = resolve_objects(objects, num_points=num_points)

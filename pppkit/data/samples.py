@@ -16,6 +16,7 @@ from torch import Tensor
 from pppkit.geometry import (
     coordinate_map,
     crop_roi,
+    crop_roi_coverage,
     crop_roi_masked,
     egocentric_to_allocentric,
     pad_symmetries,
@@ -171,7 +172,8 @@ def make_sample(
 
     Returns:
         dict of tensors: ``quad (4, C, S, S)``, ``eta ()``, ``K``, ``K_roi (3, 3)``, ``roi_center (2,)``,
-        ``roi_size ()``, ``coords2d (2, s, s)``, ``mask (1, s, s)``, ``nocs``/``normals (3, s, s)``,
+        ``roi_size ()``, ``coords2d (2, s, s)``, ``mask (1, s, s)`` (the covered fraction of each cell, or {0, 1}
+        with ``roi.targets="nearest"``), ``nocs``/``normals (3, s, s)``,
         ``R``, ``t``, ``R_allo``, ``site (3,)``, ``points (P, 3)``, ``extents (3,)``, ``diameter ()``,
         ``sym_R (M, 3, 3)``, ``sym_t (M, 3)``, ``symmetric ()`` bool, ``obj_id``/``scene_id``/``im_id ()`` int64.
     """
@@ -189,9 +191,11 @@ def make_sample(
     quad_roi = crop_roi(quad.reshape(1, 4 * C, h, w), local, size, in_size).reshape(4, C, in_size, in_size)
     valid = mask_visib.to(torch.float32)[None, None]
     targets = torch.cat([nocs, normals], dim=0)[None].to(torch.float32)
-    crop, ok = crop_roi_masked(targets, valid, local, size, out_size)
+    crop_targets = crop_roi_coverage if roi.targets == "coverage" else crop_roi_masked
+    crop, ok = crop_targets(targets, valid, local, size, out_size)
     nocs_roi = crop[0, :3]
-    normals_roi = torch.nn.functional.normalize(crop[0, 3:], dim=0) * ok[0]
+    # unit normals on every covered cell (a fractional coverage must not shorten them)
+    normals_roi = torch.nn.functional.normalize(crop[0, 3:], dim=0) * (ok[0] > 0)
     R64, t64 = R.to(torch.float64)[None], t.to(torch.float64)[None]
     site = site_encode(t64, K64, center.to(torch.float64), size.to(torch.float64), out_size)[0]
     R_allo = egocentric_to_allocentric(R64, t64)[0]

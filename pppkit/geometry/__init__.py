@@ -12,6 +12,7 @@ from pppkit.geometry.roi import (
     bbox_to_roi,
     coordinate_map,
     crop_roi,
+    crop_roi_coverage,
     crop_roi_masked,
     dynamic_zoom_in,
     roi_intrinsics,
@@ -26,9 +27,10 @@ from pppkit.geometry.rotation import (
 )
 from pppkit.geometry.symmetry import pad_symmetries, symmetry_transforms
 from pppkit.geometry.translation import site_decode, site_encode
-from pppkit.geometry.window import RoiConfig, clip_window, roi_window
+from pppkit.geometry.window import TARGET_KINDS, RoiConfig, clip_window, roi_window
 
 __all__ = [
+    "TARGET_KINDS",
     "BoxViews",
     "RoiConfig",
     "allocentric_correction",
@@ -37,6 +39,7 @@ __all__ = [
     "clip_window",
     "coordinate_map",
     "crop_roi",
+    "crop_roi_coverage",
     "crop_roi_masked",
     "dynamic_zoom_in",
     "egocentric_to_allocentric",

@@ -27,6 +27,7 @@ __all__ = [
     "roi_pixel_grid",
     "crop_roi",
     "crop_roi_masked",
+    "crop_roi_coverage",
     "coordinate_map",
 ]
 
@@ -258,6 +259,87 @@ def crop_roi_masked(
     if normalize:
         out = F.normalize(out, dim=1, eps=1e-12)
     return out, out_valid.to(values.dtype)
+
+
+def _cell_integrals(maps: Tensor, roi_center: Tensor, roi_size: Tensor, out_size: int) -> Tensor:
+    """Exact integrals (float64, pixel² units) of piecewise-constant ``maps`` over every ROI cell's footprint.
+
+    Pixel ``(x, y)`` holds its value on the unit square around ``(x, y)``. The integral from the
+    top-left is then exactly bilinear between the nodes of the summed-area table, so sampling it
+    bilinearly at the cell corners and taking the box difference is exact for any sub-pixel,
+    scaled footprint; beyond the arrays the maps count as 0 (border-clamped table).
+    """
+    height, width = maps.shape[-2:]
+    # node (a, b) of the table sits at image point (b - 1/2, a - 1/2): the integral up to there
+    table = F.pad(maps.to(torch.float64).cumsum(-1).cumsum(-2), (1, 0, 1, 0))
+    steps = torch.arange(out_size + 1, dtype=torch.float64, device=maps.device) - 0.5 * out_size
+    edges = roi_center.to(torch.float64)[:, :, None] + steps * (roi_size.to(torch.float64) / out_size)[:, None, None]
+    gx = (2.0 * edges[:, 0] + 1.0) / width - 1.0  # align_corners=True over width + 1 nodes
+    gy = (2.0 * edges[:, 1] + 1.0) / height - 1.0
+    grid = torch.stack(torch.broadcast_tensors(gx[:, None, :], gy[:, :, None]), dim=-1)
+    at = F.grid_sample(table, grid, mode="bilinear", padding_mode="border", align_corners=True)
+    return at[..., 1:, 1:] - at[..., :-1, 1:] - at[..., 1:, :-1] + at[..., :-1, :-1]
+
+
+def crop_roi_coverage(
+    values: Tensor,
+    valid: Tensor,
+    roi_center: Tensor,
+    roi_size: Tensor,
+    out_size: int,
+    *,
+    normalize: bool = False,
+) -> tuple[Tensor, Tensor]:
+    r"""Area-weighted ROI targets: each cell's covered fraction of ``valid`` and the coverage-weighted mean of ``values``.
+
+    Cell ``(i, j)`` of the ``s × s`` map covers the square of side :math:`S/s` around its centre
+    (:func:`roi_pixel_grid`); with pixels as unit squares (pixel centres at integers) its coverage
+    is :math:`|\text{cell} \cap \text{valid}| / (S/s)^2` and its value
+    :math:`\int_{cell} v\,m \,/ \int_{cell} m`, computed exactly for any sub-pixel, scaled ROI
+    from a summed-area table (no sampling error: float64 rounding only). A part thinner than a
+    cell keeps its share (a stripe a third of a cell wide gives 1/3), where a nearest-neighbour
+    crop (:func:`crop_roi_masked`) gives 0 or 1 by sub-pixel chance. Area outside the image counts
+    as uncovered. Not differentiable in the ROI (targets).
+
+    Args:
+        values: maps of shape :math:`(B, C, H, W)`.
+        valid: validity masks of shape :math:`(B, 1, H, W)` (bool or {0, 1}).
+        roi_center: ROI centres of shape :math:`(B, 2)`.
+        roi_size: ROI sides of shape :math:`(B,)`.
+        out_size: side of the output.
+        normalize: rescale each covered output vector to unit length (for normal maps).
+
+    Returns:
+        ``values`` of shape :math:`(B, C, s, s)` (0 where nothing is covered) and the coverage of
+        shape :math:`(B, 1, s, s)` in [0, 1], both in the dtype of ``values``.
+
+    Example:
+        >>> values = torch.zeros(1, 1, 4, 4); values[..., :, 1] = 7.0    # a one-pixel column
+        >>> center, size = torch.tensor([[1.5, 1.5]]), torch.tensor([4.0])
+        >>> mean, cover = crop_roi_coverage(values, values > 0, center, size, 2)  # 2x2-pixel cells
+        >>> cover[0, 0], mean[0, 0]
+        (tensor([[0.5000, 0.0000],
+                [0.5000, 0.0000]]), tensor([[7., 0.],
+                [7., 0.]]))
+    """
+    check_floating(check_shape(values, "values", ("B", "C", "H", "W")), "values")
+    check_shape(valid, "valid", (values.shape[0], 1, *values.shape[-2:]))
+    _check_roi(roi_center, roi_size)
+    check_positive_int(out_size, "out_size")
+    check_batch({"values": values, "roi_center": roi_center})
+    weight = valid.to(torch.float64)
+    sums = _cell_integrals(
+        torch.cat((values.to(torch.float64) * weight, weight), dim=1), roi_center, roi_size, out_size
+    )
+    covered = sums[:, -1:]
+    area = (roi_size.to(torch.float64) / out_size)[:, None, None, None] ** 2
+    # table differences leave ~1e-12 of rounding where nothing is covered: not an object cell
+    hit = covered > 1e-9 * area
+    mean = torch.where(hit, sums[:, :-1] / covered.clamp_min(1e-300), torch.zeros_like(sums[:, :-1]))
+    if normalize:
+        mean = F.normalize(mean, dim=1, eps=1e-12)
+    coverage = torch.where(hit, covered / area, torch.zeros_like(covered)).clamp(0.0, 1.0)
+    return mean.to(values.dtype), coverage.to(values.dtype)
 
 
 def coordinate_map(

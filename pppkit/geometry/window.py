@@ -16,7 +16,10 @@ from torch import Tensor
 
 from pppkit.geometry.roi import bbox_to_roi, dynamic_zoom_in
 
-__all__ = ["RoiConfig", "clip_window", "roi_window"]
+__all__ = ["TARGET_KINDS", "RoiConfig", "clip_window", "roi_window"]
+
+#: How the output-grid targets are made from the full-resolution maps (:attr:`RoiConfig.targets`).
+TARGET_KINDS = ("coverage", "nearest")
 
 
 def _jitter_box(bbox: Tensor, jitter: float, generator: torch.Generator) -> Tensor:
@@ -41,6 +44,11 @@ class RoiConfig:
         zoom_scale: range of the ROI side's scale under dynamic zoom-in (training).
         zoom_shift: largest shift of the ROI centre under zoom-in, as a fraction of the box size.
         bbox_jitter: test-time box jitter (fraction of the box size).
+        targets: the output-grid ground truth: ``"coverage"`` (default) makes each cell's mask its
+            covered area fraction and its NOCS / normals the coverage-weighted means
+            (:func:`~pppkit.geometry.crop_roi_coverage`); ``"nearest"`` samples the mask at the cell
+            centre (0 or 1) and the maps bilinearly among valid pixels
+            (:func:`~pppkit.geometry.crop_roi_masked`), which loses parts thinner than a cell.
 
     Example:
         >>> RoiConfig(in_size=128, out_size=32).padding
@@ -53,10 +61,13 @@ class RoiConfig:
     zoom_scale: tuple[float, float] = (0.75, 1.25)
     zoom_shift: float = 0.25
     bbox_jitter: float = 0.0
+    targets: str = "coverage"
 
     def __post_init__(self) -> None:
         if self.in_size < 1 or self.out_size < 1:
             raise ValueError(f"in_size and out_size must be >= 1, got {self.in_size}, {self.out_size}")
+        if self.targets not in TARGET_KINDS:
+            raise ValueError(f"targets must be one of {TARGET_KINDS} (data.targets), got {self.targets!r}")
         object.__setattr__(self, "in_size", int(self.in_size))
         object.__setattr__(self, "out_size", int(self.out_size))
         object.__setattr__(self, "padding", float(self.padding))

@@ -1,4 +1,9 @@
-"""Geometry losses on the 64x64 maps: mask (L1 or BCE), masked NOCS L1, normals 1 − cos."""
+"""Geometry losses on the output maps: mask (L1 or BCE), coverage-weighted NOCS L1 and normals 1 − cos.
+
+The ground-truth mask may be fractional (each cell's covered area, :func:`~pppkit.geometry.crop_roi_coverage`):
+the mask loss then regresses the fraction, and every NOCS / normals cell counts with its coverage
+as weight; a {0, 1} mask gives the paper's masked means.
+"""
 
 from __future__ import annotations
 
@@ -27,7 +32,8 @@ def mask_loss(mask_logits: Tensor, mask_gt: Tensor, kind: str = "l1") -> Tensor:
 
     Args:
         mask_logits: predicted logits (B, 1, H, W).
-        mask_gt: ground-truth mask (B, 1, H, W) in [0, 1].
+        mask_gt: ground-truth mask (B, 1, H, W) in [0, 1]: {0, 1} or each cell's covered fraction
+            (both losses are minimal at ``σ(logits) = M``, so the head learns the fraction).
         kind: ``"l1"`` or ``"bce"``.
 
     Returns:
@@ -47,17 +53,21 @@ def mask_loss(mask_logits: Tensor, mask_gt: Tensor, kind: str = "l1") -> Tensor:
 
 
 def _masked_mean(per_pixel: Tensor, mask: Tensor) -> Tensor:
-    """Sum of ``mask * per_pixel`` over the batch divided by the mask's pixel count (0 when empty)."""
-    return (per_pixel * mask).sum() / mask.sum().clamp_min(1.0)
+    """Mean of ``per_pixel`` weighted by ``mask`` over the batch (0 when the mask is empty).
+
+    The floor of the weight sum is tiny, not 1: a batch whose only cells are slivers (total
+    coverage below one cell) still gets the weighted mean, not a fraction of it.
+    """
+    return (per_pixel * mask).sum() / mask.sum().clamp_min(1e-6)
 
 
 def nocs_loss(nocs_pred: Tensor, nocs_gt: Tensor, mask_gt: Tensor) -> Tensor:
-    r"""Masked NOCS L1: ``Σ M ‖x̂ − x‖₁ / Σ M`` over the batch (0 for an all-empty mask).
+    r"""Masked NOCS L1: ``Σ M ‖x̂ − x‖₁ / Σ M`` over the batch (0 for an all-empty mask), each cell weighted by its coverage ``M``.
 
     Args:
         nocs_pred: predicted NOCS (B, 3, H, W).
         nocs_gt: ground-truth NOCS (B, 3, H, W).
-        mask_gt: ground-truth visible mask (B, 1, H, W).
+        mask_gt: ground-truth visible mask or coverage (B, 1, H, W) in [0, 1], the cells' weights.
 
     Returns:
         scalar: mean L1 norm (sum over the 3 channels) per mask pixel.
@@ -72,7 +82,7 @@ def nocs_loss(nocs_pred: Tensor, nocs_gt: Tensor, mask_gt: Tensor) -> Tensor:
 
 
 def normals_loss(normals_pred: Tensor, normals_gt: Tensor, mask_gt: Tensor, eps: float = 1e-8) -> Tensor:
-    r"""Normals loss ``Σ M (1 − ⟨n̂/‖n̂‖, n/‖n‖⟩) / Σ M`` (0 for an all-empty mask).
+    r"""Normals loss ``Σ M (1 − ⟨n̂/‖n̂‖, n/‖n‖⟩) / Σ M`` (0 for an all-empty mask), weighted by the coverage ``M``.
 
     Both maps are normalised (``x / max(‖x‖, eps)``): a zero-length prediction counts as
     ``cos = 0`` (loss 1) with finite gradients.
@@ -80,7 +90,7 @@ def normals_loss(normals_pred: Tensor, normals_gt: Tensor, mask_gt: Tensor, eps:
     Args:
         normals_pred: predicted normals (B, 3, H, W), any length.
         normals_gt: ground-truth normals (B, 3, H, W).
-        mask_gt: ground-truth visible mask (B, 1, H, W).
+        mask_gt: ground-truth visible mask or coverage (B, 1, H, W) in [0, 1], the cells' weights.
         eps: length floor of the normalisation.
 
     Returns:
@@ -108,7 +118,7 @@ class GeometryLoss(nn.Module):
 
     Returns from ``forward``: ``(total scalar, dict)`` with unweighted terms ``"mask"``,
     ``"nocs"`` and, when normals are predicted, ``"normals"``. NOCS and normals use the
-    ground-truth mask.
+    ground-truth mask (or coverage) as cell weights.
 
     Example:
         >>> loss = GeometryLoss(mask_kind="bce")

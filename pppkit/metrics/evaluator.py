@@ -257,7 +257,12 @@ class PoseEvaluator(Metric):
         self._computed = None
 
     def update_masks(self, obj_id: Tensor, pred: Tensor, gt: Tensor) -> None:
-        """Add the mask head's result per ROI: pred/gt (B, 1, H, W) probabilities or {0, 1} (> 0.5 counts), obj_id (B,)."""
+        """Add the mask head's result per ROI: pred/gt (B, 1, H, W) probabilities or {0, 1} (> 0.5 counts), obj_id (B,).
+
+        Both maps are thresholded at 0.5: with coverage targets (fractional ground truth) a cell
+        counts as object when more than half of it is covered, and the predicted coverage alike,
+        so the IoU compares the two half-covered masks (a part thinner than half a cell is in neither).
+        """
         check_shape(pred, "pred", ("B", 1, "H", "W"))
         check_shape(gt, "gt", (pred.shape[0], 1, *pred.shape[-2:]))
         check_shape(obj_id, "obj_id", (pred.shape[0],))

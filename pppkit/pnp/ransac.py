@@ -201,18 +201,20 @@ def dense_ransac_pnp(
 ) -> PoseResult:
     """RANSAC-PnP from dense NOCS predicted on an ROI grid, posed in the ORIGINAL camera ``K``.
 
-    Every ROI pixel with ``mask > mask_threshold`` gives one correspondence: the model point
+    Every ROI cell with ``mask > mask_threshold`` gives one correspondence (a mask head trained on
+    coverage targets predicts each cell's covered fraction, so the threshold is the least predicted
+    coverage a cell needs; lower it to keep thin parts): the model point
     :math:`(\\mathrm{nocs} - 0.5)\\cdot e` and the image point of the ROI pixel centre mapped back into the
     full image (:func:`~pppkit.geometry.roi_pixel_grid`), so no ROI intrinsics are needed.
 
     Args:
         nocs: NOCS maps of shape :math:`(B, 3, s, s)` in [0, 1].
-        mask: mask probabilities or {0, 1} of shape :math:`(B, 1, s, s)`.
+        mask: mask probabilities (predicted coverage) or {0, 1} of shape :math:`(B, 1, s, s)`.
         extents: object extents of shape :math:`(B, 3)` (metres).
         K: full-image intrinsics of shape :math:`(B, 3, 3)`.
         roi_center: ROI centres of shape :math:`(B, 2)`.
         roi_size: ROI sides of shape :math:`(B,)`.
-        mask_threshold: confidence threshold on ``mask``.
+        mask_threshold: cells with ``mask`` above it are used, in ``[0, 1)``.
         **ransac_kwargs: keyword arguments of :func:`ransac_pnp`.
 
     Returns:
@@ -238,6 +240,8 @@ def dense_ransac_pnp(
     check_shape(mask, "mask", (nocs.shape[0], 1, size, size))
     check_shape(extents, "extents", ("B", 3))
     check_batch({"nocs": nocs, "extents": extents, "K": K, "roi_center": roi_center, "roi_size": roi_size})
+    if not 0.0 <= mask_threshold < 1.0:
+        raise ValueError(f"mask_threshold must be in [0, 1) (pnp.ransac.mask_threshold), got {mask_threshold}")
     points_3d = ((nocs - 0.5) * extents[:, :, None, None]).flatten(2).transpose(1, 2)
     points_2d = roi_pixel_grid(roi_center.to(nocs), roi_size.to(nocs), size).flatten(2).transpose(1, 2)
     valid = (mask > mask_threshold).flatten(1)

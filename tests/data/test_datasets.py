@@ -68,12 +68,12 @@ def _check_batch(batch, B, S, s, M):
             assert batch[key].dtype == torch.float32, key
     assert batch["symmetric"].dtype == torch.bool
     assert batch["obj_id"].dtype == batch["im_id"].dtype == batch["scene_id"].dtype == torch.int64
-    assert set(torch.unique(batch["mask"]).tolist()) <= {0.0, 1.0}
+    assert batch["mask"].min() >= 0 and batch["mask"].max() <= 1  # covered fractions (coverage targets)
     assert batch["quad"].min() >= 0
-    m = batch["mask"].bool().expand(-1, 3, -1, -1)
+    m = (batch["mask"] > 0).expand(-1, 3, -1, -1)
     assert (batch["nocs"][~m] == 0).all() and (batch["normals"][~m] == 0).all()
     assert batch["nocs"].max() <= 1 and batch["nocs"].min() >= 0
-    n = batch["normals"].norm(dim=1)[batch["mask"][:, 0].bool()]
+    n = batch["normals"].norm(dim=1)[batch["mask"][:, 0] > 0]  # unit on every covered cell, slivers too
     assert torch.allclose(n, torch.ones_like(n), atol=1e-4)
 
 
@@ -109,8 +109,9 @@ def test_datamodule_on_disk_shapes_and_targets(small_dataset):
     assert info[1]["eta"] == 1.35 and len(info[0]["extents"]) == 3
 
 
-def test_gt_roi_and_roi_intrinsics(small_dataset):
-    ds = PolarPoseDataset(small_dataset, "test", ["cup"], in_size=64, out_size=16)
+@pytest.mark.parametrize("targets", ["coverage", "nearest"])
+def test_gt_roi_and_roi_intrinsics(small_dataset, targets):
+    ds = PolarPoseDataset(small_dataset, "test", ["cup"], in_size=64, out_size=16, targets=targets)
     s = ds[0]
     fr = ds.frames[0]
     x, y, w, h = fr["bbox"]
@@ -123,12 +124,15 @@ def test_gt_roi_and_roi_intrinsics(small_dataset):
     assert torch.allclose(uv, expected, atol=1e-3)
     # NOCS targets are the visible surface: each mask pixel's NOCS, taken to the model frame
     # ((nocs - 0.5) * extents), posed with (R, t) and projected with the full-image K, lands on
-    # that pixel's centre in the image (the output grid of the ROI)
+    # that pixel's centre in the image (the output grid of the ROI); with coverage targets on the
+    # fully covered cells (a partly covered cell's mean lies at its covered part's centroid)
     from pppkit.geometry import roi_pixel_grid
 
     for i in range(len(ds)):
         s = ds[i]
-        m = s["mask"][0].bool()
+        m = s["mask"][0] > (0.5 if targets == "nearest" else 0.999)
+        if targets == "nearest":
+            assert set(torch.unique(s["mask"]).tolist()) <= {0.0, 1.0}
         assert m.sum() > 20
         model = (s["nocs"][:, m].T.double() - 0.5) * s["extents"].double()
         uvw = (model @ s["R"].double().T + s["t"].double()) @ s["K"].double().T

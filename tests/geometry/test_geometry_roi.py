@@ -1,4 +1,5 @@
 import kornia
+import numpy as np
 import pytest
 import torch
 
@@ -6,6 +7,7 @@ from pppkit.geometry import (
     bbox_to_roi,
     coordinate_map,
     crop_roi,
+    crop_roi_coverage,
     crop_roi_masked,
     dynamic_zoom_in,
     roi_intrinsics,
@@ -174,6 +176,98 @@ def test_crop_roi_masked_linear_field_interior_exact():
     out, ok = crop_roi_masked(values, valid, center, size, 9)
     grid = roi_pixel_grid(center, size, 9)
     assert ok.all() and torch.allclose(out, grid * torch.tensor([0.01, 0.02], dtype=D)[None, :, None, None], atol=1e-12)
+
+
+def _overlap_oracle(values, valid, center, size, s):
+    """Coverage and weighted means by explicit pixel-square / cell-square overlap areas (numpy, float64)."""
+    v = values[0].numpy().astype(np.float64)
+    m = valid[0, 0].numpy().astype(np.float64)
+    H, W = m.shape
+    c, side = center[0].numpy().astype(np.float64), float(size[0]) / s
+    lo = c - 0.5 * s * side  # ROI's top-left corner (x, y)
+
+    def overlap(n, start):  # (s, n): length of [start + k side, start + (k+1) side] ∩ [p - 1/2, p + 1/2]
+        edges = start + side * np.arange(s + 1)
+        p = np.arange(n)
+        return np.clip(np.minimum(edges[1:, None], p + 0.5) - np.maximum(edges[:-1, None], p - 0.5), 0.0, None)
+
+    ox, oy = overlap(W, lo[0]), overlap(H, lo[1])  # (s, W), (s, H)
+    covered = oy @ m @ ox.T  # (s, s) pixel² inside each cell
+    sums = np.einsum("iy,cyx,jx->cij", oy, v * m, ox)
+    mean = np.where(covered > 0, sums / np.where(covered > 0, covered, 1.0), 0.0)
+    return mean, covered / side**2
+
+
+def test_coverage_of_a_stripe_a_third_of_a_cell_wide():
+    # 12 x 12 image, ROI = the image, 4 x 4 cells of 3 x 3 pixels; pixel column 3 is the object's
+    valid = torch.zeros(1, 1, 12, 12, dtype=torch.bool)
+    valid[..., 3] = True
+    values = torch.zeros(1, 2, 12, 12, dtype=D)
+    values[:, 0] = 0.25
+    values[:, 1] = torch.arange(12, dtype=D)[:, None]  # varies along the stripe: the row index
+    center, size = torch.tensor([[5.5, 5.5]], dtype=D), torch.tensor([12.0], dtype=D)
+    mean, cover = crop_roi_coverage(values, valid, center, size, 4)
+    want = torch.zeros(4, 4, dtype=D)
+    want[:, 1] = 1.0 / 3.0  # one of the cell's three pixel columns, whatever the sub-pixel phase
+    assert torch.allclose(cover[0, 0], want, atol=1e-12)
+    assert torch.allclose(mean[0, 0, :, 1], torch.full((4,), 0.25, dtype=D), atol=1e-12)
+    assert torch.allclose(mean[0, 1, :, 1], torch.tensor([1.0, 4.0, 7.0, 10.0], dtype=D), atol=1e-12)
+    assert (mean[0][:, :, [0, 2, 3]] == 0).all()
+    # the nearest-neighbour target misses the stripe: cell 1's centre is pixel column 4
+    assert (crop_roi_masked(values, valid, center, size, 4)[1] == 0).all()
+
+
+def test_coverage_full_cell_and_weighted_mean_by_hand():
+    valid = torch.zeros(1, 1, 8, 8, dtype=torch.bool)
+    valid[..., 0:4, 0:4] = True  # cell (0, 0) fully covered
+    valid[..., 4, 4:6] = True  # cell (1, 1): 2 of its 16 pixels...
+    valid[..., 5, 4] = True  # ...and a third one
+    values = torch.zeros(1, 3, 8, 8, dtype=D)
+    values[0, :, 4, 4] = 0.9
+    values[0, :, 4, 5] = 0.3
+    values[0, :, 5, 4] = 0.0
+    values[0, :, 6, 6] = 5.0  # not covered: must not leak in
+    center, size = torch.tensor([[3.5, 3.5]], dtype=D), torch.tensor([8.0], dtype=D)
+    mean, cover = crop_roi_coverage(values, valid, center, size, 2)
+    assert torch.allclose(cover[0, 0], torch.tensor([[1.0, 0.0], [0.0, 3.0 / 16.0]], dtype=D), atol=1e-12)
+    assert torch.allclose(mean[0, :, 1, 1], torch.full((3,), (0.9 + 0.3 + 0.0) / 3.0, dtype=D), atol=1e-12)
+    # the ROI shifted by half a pixel: cell (0, 0) spans x, y in [0, 4]; the block of pixels 0..3
+    # (squares [-1/2, 7/2]) gives 3.5 x 3.5 of it and pixel (4, 4) (square [7/2, 9/2]) 0.5 x 0.5
+    mean, cover = crop_roi_coverage(values, valid, center + 0.5, size, 2)
+    assert float(cover[0, 0, 0, 0]) == pytest.approx((3.5 * 3.5 + 0.5 * 0.5) / 16.0, abs=1e-12)
+
+
+def test_coverage_matches_exact_overlap_on_subpixel_scaled_rois():
+    gen = torch.Generator().manual_seed(0)
+    H, W = 37, 45
+    yy, xx = torch.meshgrid(torch.arange(H, dtype=D), torch.arange(W, dtype=D), indexing="ij")
+    # a disc, a one-pixel line and a rim half outside the image: every coverage from 0 to 1
+    valid = ((xx - 20.3) ** 2 + (yy - 15.8) ** 2 < 9.0**2) | (xx == 33) | (xx < 2)
+    valid = valid[None, None]
+    values = torch.rand(1, 3, H, W, generator=gen, dtype=D)
+    for center, side, s in (([21.37, 17.83], 31.3, 7), ([5.1, 30.6], 23.9, 5), ([40.2, 3.3], 18.0, 9)):
+        c, S = torch.tensor([center], dtype=D), torch.tensor([side], dtype=D)
+        mean, cover = crop_roi_coverage(values, valid, c, S, s)
+        want_mean, want_cover = _overlap_oracle(values, valid, c, S, s)
+        assert np.allclose(cover[0, 0].numpy(), want_cover, atol=1e-10)
+        assert np.allclose(mean[0].numpy(), want_mean, atol=1e-9)
+    fractional = (cover > 0.01) & (cover < 0.99)
+    assert fractional.any() and ((cover == 0) | (cover > 1e-9)).all()
+
+
+def test_coverage_outside_the_image_and_normals():
+    valid = torch.ones(1, 1, 6, 6, dtype=torch.bool)
+    values = torch.zeros(1, 3, 6, 6, dtype=D)
+    values[:, 2] = -2.0
+    # the ROI's left half lies outside the image: covered area only where the image is
+    center, size = torch.tensor([[-0.5, 2.5]], dtype=D), torch.tensor([6.0], dtype=D)
+    mean, cover = crop_roi_coverage(values, valid, center, size, 3, normalize=True)
+    assert torch.allclose(cover[0, 0], torch.tensor([[0.0, 0.5, 1.0]] * 3, dtype=D), atol=1e-12)
+    n = mean[0][:, cover[0, 0] > 0]
+    assert torch.allclose(n, torch.tensor([0.0, 0.0, -1.0], dtype=D)[:, None].expand_as(n), atol=1e-12)
+    assert (mean[0][:, cover[0, 0] == 0] == 0).all()
+    with pytest.raises(ValueError, match="valid"):
+        crop_roi_coverage(values, valid[..., :-1], torch.zeros(1, 2, dtype=D), torch.ones(1, dtype=D), 3)
 
 
 def test_coordinate_map_absolute_and_relative():

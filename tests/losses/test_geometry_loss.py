@@ -83,3 +83,27 @@ def test_geometry_loss_weights_and_optional_normals():
         loss(logits, nocs_p, n_p, mask, nocs_g, None)
     with pytest.raises(ValueError, match="mask_kind"):
         GeometryLoss(mask_kind="focal")
+
+
+def test_fractional_masks_weight_cells_by_coverage():
+    # two cells: coverage 1/4 with NOCS error 2 (sum over channels), coverage 1 with error 0.5
+    gt = torch.zeros(1, 3, 1, 2)
+    pred = torch.zeros(1, 3, 1, 2)
+    pred[0, :, 0, 0] = 2.0 / 3.0
+    pred[0, :, 0, 1] = 0.5 / 3.0
+    cover = torch.tensor([0.25, 1.0]).view(1, 1, 1, 2)
+    assert float(nocs_loss(pred, gt, cover)) == pytest.approx((0.25 * 2.0 + 1.0 * 0.5) / 1.25)
+    # a batch of slivers only (total coverage below one cell) keeps the weighted mean, not a share of it
+    sliver = torch.tensor([0.1, 0.2]).view(1, 1, 1, 2)
+    assert float(nocs_loss(pred, gt, sliver)) == pytest.approx((0.1 * 2.0 + 0.2 * 0.5) / 0.3)
+    n_gt = torch.zeros(1, 3, 1, 2)
+    n_gt[:, 2] = -1.0
+    n_pred = n_gt.clone()
+    n_pred[0, :, 0, 0] = torch.tensor([1.0, 0.0, 0.0])  # perpendicular on the 1/4 cell: 1 - cos = 1
+    assert float(normals_loss(n_pred, n_gt, cover)) == pytest.approx(0.25 / 1.25)
+    # the mask loss regresses the fraction: zero at sigmoid(logit) = coverage, for L1 and BCE alike
+    logits = torch.logit(cover)
+    assert float(mask_loss(logits, cover, "l1")) == pytest.approx(0.0, abs=1e-7)
+    logits = logits.clone().requires_grad_(True)
+    mask_loss(logits, cover, "bce").backward()
+    assert logits.grad.abs().max() < 1e-6

@@ -138,3 +138,12 @@ def test_dense_ransac_noisy_nocs_is_robust(rot_err):
     noisy = torch.where(wrong, torch.rand(nocs.shape, generator=g, dtype=D), noisy)
     res = dense_ransac_pnp(noisy, mask, extents, K, roi_center, roi_size, reproj_threshold=3.0)
     assert res.success.all() and rot_err(res.R, R).median() < 2.0
+
+
+def test_dense_ransac_takes_cells_by_predicted_coverage():
+    nocs, mask, extents, K, roi_center, roi_size, R, _ = box_scene(2, seed=3)
+    cover = 0.3 * mask  # a head trained on coverage targets: every object cell predicted 30 % covered
+    assert dense_ransac_pnp(nocs, cover, extents, K, roi_center, roi_size, mask_threshold=0.25).success.all()
+    assert not dense_ransac_pnp(nocs, cover, extents, K, roi_center, roi_size, mask_threshold=0.5).success.any()
+    with pytest.raises(ValueError, match="mask_threshold"):
+        dense_ransac_pnp(nocs, cover, extents, K, roi_center, roi_size, mask_threshold=1.0)

@@ -25,6 +25,8 @@ zoom_shift: 0.25
 test_bbox: gt                  # gt | pred (pred_bbox.json)
 test_detections: null           # with test_bbox=pred: a BOP detections JSON instead of pred_bbox.json (docs/metrics.md)
 bbox_jitter: 0.0
+targets: coverage              # output-grid ground truth: coverage (each cell's covered area fraction, coverage-weighted
+                               # NOCS / normals) | nearest (the mask pixel at each cell centre: loses parts thinner than a cell)
 num_points: 1000
 val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns
 val_fraction: 0.1              # share of the training frames for validation (derived when split.json has no "val")

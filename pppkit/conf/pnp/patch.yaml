@@ -4,7 +4,7 @@
 primary: patch
 methods: [patch, ransac]
 ransac:                # classical baseline: OpenCV RANSAC-PnP on the predicted NOCS + mask
-  mask_threshold: 0.5
+  mask_threshold: 0.5    # cells whose predicted mask (coverage, with data.targets=coverage) exceeds it give correspondences
   reproj_threshold: 2.0  # px in the full image
   iterations: 200
   confidence: 0.99
