@@ -261,19 +261,29 @@ def crop_roi_masked(
     return out, out_valid.to(values.dtype)
 
 
-def _cell_integrals(maps: Tensor, roi_center: Tensor, roi_size: Tensor, out_size: int) -> Tensor:
-    """Exact integrals (float64, pixel² units) of piecewise-constant ``maps`` over every ROI cell's footprint.
+def _cell_integrals(values: Tensor, valid: Tensor, roi_center: Tensor, roi_size: Tensor, out_size: int) -> Tensor:
+    """Exact integrals (float64, pixel² units) of ``values · valid`` and ``valid`` over every ROI cell's footprint.
 
     Pixel ``(x, y)`` holds its value on the unit square around ``(x, y)``. The integral from the
     top-left is then exactly bilinear between the nodes of the summed-area table, so sampling it
     bilinearly at the cell corners and taking the box difference is exact for any sub-pixel,
-    scaled footprint; beyond the arrays the maps count as 0 (border-clamped table).
+    scaled footprint; beyond the arrays the maps count as 0 (border-clamped table). Returns
+    ``(B, C + 1, s, s)``.
     """
+    height, width = values.shape[-2:]
+    steps = torch.arange(out_size + 1, dtype=torch.float64, device=values.device) - 0.5 * out_size
+    edges = roi_center.to(torch.float64)[:, :, None] + steps * (roi_size.to(torch.float64) / out_size)[:, None, None]
+    # only the pixels the footprints touch enter the table (a training window is larger than the ROI)
+    lo = (edges.amin(dim=(0, 2)) - 0.5).floor().clamp_min(0).to(torch.int64).tolist()
+    hi = (edges.amax(dim=(0, 2)) + 1.5).ceil().to(torch.int64).tolist()
+    x0, y0 = min(lo[0], width - 1), min(lo[1], height - 1)
+    x1, y1 = max(hi[0], x0 + 1), max(hi[1], y0 + 1)
+    weight = valid[..., y0:y1, x0:x1].to(torch.float64)
+    maps = torch.cat((values[..., y0:y1, x0:x1].to(torch.float64) * weight, weight), dim=1)
+    edges = edges - edges.new_tensor([x0, y0])[None, :, None]
     height, width = maps.shape[-2:]
     # node (a, b) of the table sits at image point (b - 1/2, a - 1/2): the integral up to there
-    table = F.pad(maps.to(torch.float64).cumsum(-1).cumsum(-2), (1, 0, 1, 0))
-    steps = torch.arange(out_size + 1, dtype=torch.float64, device=maps.device) - 0.5 * out_size
-    edges = roi_center.to(torch.float64)[:, :, None] + steps * (roi_size.to(torch.float64) / out_size)[:, None, None]
+    table = F.pad(maps.cumsum(-1).cumsum(-2), (1, 0, 1, 0))
     gx = (2.0 * edges[:, 0] + 1.0) / width - 1.0  # align_corners=True over width + 1 nodes
     gy = (2.0 * edges[:, 1] + 1.0) / height - 1.0
     grid = torch.stack(torch.broadcast_tensors(gx[:, None, :], gy[:, :, None]), dim=-1)
@@ -327,10 +337,7 @@ def crop_roi_coverage(
     _check_roi(roi_center, roi_size)
     check_positive_int(out_size, "out_size")
     check_batch({"values": values, "roi_center": roi_center})
-    weight = valid.to(torch.float64)
-    sums = _cell_integrals(
-        torch.cat((values.to(torch.float64) * weight, weight), dim=1), roi_center, roi_size, out_size
-    )
+    sums = _cell_integrals(values, valid, roi_center, roi_size, out_size)
     covered = sums[:, -1:]
     area = (roi_size.to(torch.float64) / out_size)[:, None, None, None] ** 2
     # table differences leave ~1e-12 of rounding where nothing is covered: not an object cell

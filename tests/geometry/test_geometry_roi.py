@@ -266,6 +266,9 @@ def test_coverage_outside_the_image_and_normals():
     n = mean[0][:, cover[0, 0] > 0]
     assert torch.allclose(n, torch.tensor([0.0, 0.0, -1.0], dtype=D)[:, None].expand_as(n), atol=1e-12)
     assert (mean[0][:, cover[0, 0] == 0] == 0).all()
+    for far in ([30.0, 2.5], [-9.0, -9.0]):  # an ROI wholly outside the image covers nothing
+        mean, cover = crop_roi_coverage(values, valid, torch.tensor([far], dtype=D), size, 3)
+        assert (cover == 0).all() and (mean == 0).all()
     with pytest.raises(ValueError, match="valid"):
         crop_roi_coverage(values, valid[..., :-1], torch.zeros(1, 2, dtype=D), torch.ones(1, dtype=D), 3)
 
