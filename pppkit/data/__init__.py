@@ -55,13 +55,14 @@ from .fingerprint import (
 from .layout import decode_nocs, decode_normals, encode_nocs, encode_normals, read_image
 from .samples import SAMPLE_KEYS, ObjectMeta, make_sample
 from .sampling import EpochSampler, seed_from
-from .splits import load_split, make_split, with_validation
+from .splits import EXTRA_TRAIN_START, extra_train_ids, load_split, make_split, with_extra_train, with_validation
 from .writer import write_dataset, write_frame
 
 __all__ = [
     "AUGMENT_KEYS",
     "BOP_TARGETS",
     "DEFAULT_CAMERA",
+    "EXTRA_TRAIN_START",
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
     "SAMPLE_KEYS",
@@ -90,6 +91,7 @@ __all__ = [
     "decode_normals",
     "encode_nocs",
     "encode_normals",
+    "extra_train_ids",
     "fingerprint_diff",
     "fingerprint_hash",
     "fresnel_reflectance",
@@ -111,6 +113,7 @@ __all__ = [
     "sample_texture",
     "seed_from",
     "select_objects",
+    "with_extra_train",
     "with_validation",
     "write_bop_dataset",
     "write_dataset",

@@ -18,7 +18,7 @@ from .augment import PhotometricAugment
 from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .sampling import EpochSampler
-from .splits import load_split, with_validation
+from .splits import extra_train_ids, load_split, with_extra_train, with_validation
 
 __all__ = ["PolarDataModule"]
 
@@ -69,6 +69,10 @@ class PolarDataModule(LightningDataModule):
         targets: the output-grid ground truth: ``"coverage"`` (each cell's covered area fraction,
             coverage-weighted NOCS / normals) or ``"nearest"`` (the cell centre's mask pixel);
             :class:`~pppkit.data.RoiConfig`.
+        extra_train_frames: train also on the first this many extra training frames of each
+            object (``split.json``'s ``"extra_train"``, rendered by
+            :func:`~pppkit.data.write_dataset` with ``extra_train_frames``); validation and test
+            keep the base frames, so a larger training set is scored on the same test frames.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], in_size=32, out_size=8, batch_size=2, num_workers=0,
@@ -110,8 +114,16 @@ class PolarDataModule(LightningDataModule):
         augment: Mapping[str, Any] | None = None,
         etas: float | Mapping[str, float] | None = None,
         targets: str = "coverage",
+        extra_train_frames: int = 0,
     ) -> None:
         super().__init__()
+        extra_train_ids(extra_train_frames)  # checks the count
+        if extra_train_frames and root is None:
+            raise ValueError(
+                "extra_train_frames: extra training frames are frames of an on-disk dataset "
+                "(root=None simulates on the fly: set train_length)"
+            )
+        self.extra_train_frames = int(extra_train_frames)
         if etas is not None and root is None:
             raise ValueError(
                 "etas: the refractive-index override applies to on-disk datasets (root=None simulates on the fly)"
@@ -176,7 +188,9 @@ class PolarDataModule(LightningDataModule):
                 **asdict(self.roi),
             )
         split = "train" if train else (self.val_split if stage == "val" else "test")
-        ids = with_validation(load_split(self.root), self.val_fraction)[split]
+        ids = with_extra_train(with_validation(load_split(self.root), self.val_fraction), self.extra_train_frames)[
+            split
+        ]
         etas = self.etas
         if isinstance(etas, (int, float)):  # one index for every object of the split
             names = [self.objects] if isinstance(self.objects, str) else (self.objects or ids)

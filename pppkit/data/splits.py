@@ -1,4 +1,11 @@
-"""Train / validation / test splits of a dataset: a frame's split depends only on (seed, object, frame id)."""
+"""Train / validation / test splits of a dataset: a frame's split depends only on (seed, object, frame id).
+
+Two id ranges: the base frames ``0 .. num_frames - 1`` are split by a hash of each frame
+(:func:`make_split`); the extra training frames, from :data:`EXTRA_TRAIN_START` on, are training
+frames only (``split.json``'s ``"extra_train"``). A larger training set is the base dataset plus
+extra frames (:func:`with_extra_train`): its test and validation frames are those of the base
+dataset, so results of the two data regimes are scored on the same frames.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +17,31 @@ from typing import Any
 
 from .sampling import seed_from
 
-__all__ = ["frame_uniform", "load_split", "make_split", "split_validation", "with_validation"]
+__all__ = [
+    "EXTRA_TRAIN_START",
+    "extra_train_ids",
+    "frame_uniform",
+    "load_split",
+    "make_split",
+    "split_validation",
+    "with_extra_train",
+    "with_validation",
+]
+
+#: Image id of the first extra training frame: base frames have smaller ids, so the two never meet.
+EXTRA_TRAIN_START = 100_000
+
+
+def extra_train_ids(count: int) -> list[int]:
+    """Image ids of the first ``count`` extra training frames (:data:`EXTRA_TRAIN_START` on).
+
+    Example:
+        >>> extra_train_ids(3)
+        [100000, 100001, 100002]
+    """
+    if count < 0:
+        raise ValueError(f"extra_train_frames must be >= 0, got {count}")
+    return list(range(EXTRA_TRAIN_START, EXTRA_TRAIN_START + int(count)))
 
 
 def frame_uniform(seed: int, obj: str, im_id: int, stream: int = 0) -> float:
@@ -97,8 +128,11 @@ def make_split(
         >>> set(make_split(30, 0.5, 0, "cup", 0.2)["test"]) >= set(s["test"])  # growing only adds
         True
     """
-    if num_frames < 0:
-        raise ValueError(f"num_frames must be >= 0, got {num_frames}")
+    if not 0 <= num_frames <= EXTRA_TRAIN_START:
+        raise ValueError(
+            f"num_frames must be in [0, {EXTRA_TRAIN_START}] (ids from {EXTRA_TRAIN_START} on are extra "
+            f"training frames), got {num_frames}"
+        )
     if not 0.0 <= train_fraction <= 1.0:
         raise ValueError(f"split (train fraction) must be in [0, 1], got {train_fraction}")
     ids = range(int(num_frames))
@@ -128,10 +162,43 @@ def with_validation(split: Mapping[str, Any], val_fraction: float) -> dict[str, 
     return {**split, "train": train, "val": val}
 
 
-def load_split(root: str | Path) -> dict[str, Any]:
-    """Read ``root/split.json`` -> ``{"train": {name: ids}, "test": {name: ids}}`` (+ ``"val"`` and the split's ``"seed"``, ... when written).
+def with_extra_train(split: Mapping[str, Any], count: int) -> dict[str, Any]:
+    """``split`` (of :func:`load_split`) with each object's first ``count`` extra frames added to ``"train"``.
 
-    ``"val"`` is optional (real data has none; :func:`with_validation` derives it from ``"train"``).
+    The extra training frames (``split.json``'s ``"extra_train"``, written by
+    :func:`~pppkit.data.write_dataset` with ``extra_train_frames``) only ever train: the
+    validation and test splits stay those of the base frames. The input is not modified.
+
+    Raises:
+        ValueError: an object of the split has fewer than ``count`` extra frames on disk (render them).
+
+    Example:
+        >>> s = {"train": {"cup": [1, 4]}, "test": {"cup": [0, 2, 3]}, "extra_train": {"cup": [100000, 100001]}}
+        >>> with_extra_train(s, 1)["train"], with_extra_train(s, 1)["test"]
+        ({'cup': [1, 4, 100000]}, {'cup': [0, 2, 3]})
+    """
+    wanted = extra_train_ids(count)
+    if not wanted:
+        return dict(split)
+    extra = split.get("extra_train", {})
+    train = dict(split["train"])
+    for name, ids in train.items():
+        have = set(extra.get(name, []))
+        if not have.issuperset(wanted):
+            raise ValueError(
+                f"extra_train_frames={count}: object {name!r} has {len(have)} extra training frames on disk; "
+                f"render them first (data.render.extra_train_frames={count}, or "
+                f"write_dataset(..., extra_train_frames={count}))"
+            )
+        train[name] = sorted(set(ids) | set(wanted))
+    return {**split, "train": train}
+
+
+def load_split(root: str | Path) -> dict[str, Any]:
+    """Read ``root/split.json`` -> ``{"train": {name: ids}, "test": {name: ids}}`` (+ ``"val"``, ``"extra_train"`` and the split's ``"seed"``, ... when written).
+
+    ``"val"`` is optional (real data has none; :func:`with_validation` derives it from ``"train"``),
+    and so is ``"extra_train"`` (:func:`with_extra_train`).
     """
     path = Path(root) / "split.json"
     if not path.is_file():
@@ -140,7 +207,7 @@ def load_split(root: str | Path) -> dict[str, Any]:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: invalid JSON ({err})") from err
-    for key in ("train", "test", "val"):
-        if (key != "val" or key in data) and not isinstance(data.get(key), dict):
+    for key in ("train", "test", "val", "extra_train"):
+        if (key in ("train", "test") or key in data) and not isinstance(data.get(key), dict):
             raise ValueError(f"{path}: missing key {key!r} (a mapping object name -> image ids)")
     return data

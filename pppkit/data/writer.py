@@ -55,7 +55,7 @@ from .layout import (
     write_json_atomic,
     write_png,
 )
-from .splits import load_split, make_split
+from .splits import extra_train_ids, load_split, make_split
 
 __all__ = ["write_dataset", "write_frame"]
 
@@ -160,10 +160,10 @@ def _frame_done(folder: Path, im_id: int) -> bool:
     return all((folder / n).is_file() for n in names)
 
 
-def _finalise_folder(folder: Path, num_frames: int) -> None:
-    """Merge the per-frame records into scene_gt / scene_camera / scene_gt_info (atomically)."""
+def _finalise_folder(folder: Path, im_ids: Sequence[int]) -> None:
+    """Merge the per-frame records of ``im_ids`` into scene_gt / scene_camera / scene_gt_info (atomically)."""
     gt, cam, info = {}, {}, {}
-    for im_id in range(num_frames):
+    for im_id in im_ids:
         rec = json.loads((folder / RECORDS_DIR / f"{im_id:06d}.json").read_text())
         g = rec["scene_gt"]
         gt[im_id] = [
@@ -286,6 +286,7 @@ def write_dataset(
     train_fraction: float = 0.1,
     *,
     val_fraction: float = 0.1,
+    extra_train_frames: int = 0,
     camera: Camera | Mapping[str, Any] | None = None,
     config: SceneConfig | Mapping[str, Any] | None = None,
     write_depth: bool = True,
@@ -302,6 +303,14 @@ def write_dataset(
     on ``(seed, object name, im_id)``, so rendering more frames later only adds frames. Objects
     rendered into ``root`` by earlier calls keep their splits.
 
+    ``extra_train_frames`` renders that many more frames per object that only ever train, with ids
+    from :data:`~pppkit.data.splits.EXTRA_TRAIN_START` on (seeded like every frame), listed in
+    ``split.json``'s ``"extra_train"``: a larger training set whose test and validation frames
+    are those of the base frames. They are not part of ``"train"``: a reader picks how many it
+    trains on (``PolarDataModule(extra_train_frames=...)``,
+    :func:`~pppkit.data.splits.with_extra_train`), so one dataset serves both data regimes, and
+    a later call asking for fewer (or none) keeps the ones on disk listed.
+
     ``root/fingerprint.json`` records what rendered the dataset (:mod:`pppkit.data.fingerprint`:
     renderer version, camera, scene config, seed, split fractions, depth, each object's mesh and
     material). A later call with other settings for an object the root holds raises
@@ -317,6 +326,7 @@ def write_dataset(
         workers: worker processes (0 = in this process).
         train_fraction: training fraction per object (validation frames included; paper: 0.1).
         val_fraction: fraction of the training frames held out for validation, in ``[0, 1)``.
+        extra_train_frames: frames per object rendered beyond ``num_frames`` for training only.
         camera: :class:`Camera` or a mapping of its fields (default: the paper's camera).
         config: :class:`SceneConfig` or a mapping of its fields (bits, noise, clutter, ...).
         write_depth: also write ``depth/`` (BOP 16-bit depth).
@@ -325,7 +335,7 @@ def write_dataset(
         progress: show a tqdm progress bar.
 
     Returns:
-        Summary ``{"root", "rendered", "skipped", "objects", "num_frames"}``.
+        Summary ``{"root", "rendered", "skipped", "objects", "num_frames", "extra_train_frames"}``.
 
     Raises:
         DatasetMismatchError: ``root`` holds a render with other settings (or an unchecked one) and not ``overwrite``.
@@ -342,7 +352,8 @@ def write_dataset(
         raise ValueError(f"num_frames must be >= 0, got {num_frames}")
     if workers < 0:
         raise ValueError(f"workers must be >= 0, got {workers}")
-    make_split(0, train_fraction, seed, "", val_fraction)  # check the fractions before rendering
+    make_split(num_frames, train_fraction, seed, "", val_fraction)  # check the arguments before rendering
+    extra_train_ids(extra_train_frames)
     camera = Camera.from_any(camera)
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
@@ -350,12 +361,16 @@ def write_dataset(
         root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite
     )
     _write_models(root, objs)
+    stored_split = load_split(root) if (root / "split.json").is_file() else {}
+    stored_extra = stored_split.get("extra_train", {})
     todo, skipped = [], 0
+    # extra frames an earlier call rendered stay listed: a call for fewer must not hide them from another regime
+    extra = {o.name: extra_train_ids(max(int(extra_train_frames), len(stored_extra.get(o.name, [])))) for o in objs}
     for k, obj in enumerate(objs):
         folder = root / obj.name
         for sub in FRAME_DIRS:
             (folder / sub).mkdir(parents=True, exist_ok=True)
-        for im_id in range(num_frames):
+        for im_id in [*range(num_frames), *extra[obj.name]]:
             if _frame_done(folder, im_id):
                 skipped += 1
             else:
@@ -373,14 +388,14 @@ def write_dataset(
             for _ in pool.imap_unordered(_render_task, todo, chunksize=1):
                 bar.update()
     bar.close()
-    split_data: dict[str, Any] = {"train": {}, "val": {}, "test": {}}
-    if (root / "split.json").is_file():  # keep the splits of objects rendered by earlier calls
-        split_data = {"val": {}, **load_split(root)}
+    # keep the splits of objects rendered by earlier calls
+    split_data: dict[str, Any] = {"train": {}, "val": {}, "test": {}, "extra_train": {}, **stored_split}
     split_data.update(train_fraction=train_fraction, val_fraction=val_fraction, seed=seed)
     for obj in objs:
-        _finalise_folder(root / obj.name, num_frames)
+        _finalise_folder(root / obj.name, [*range(num_frames), *extra[obj.name]])
         for key, ids in make_split(num_frames, train_fraction, seed, obj.name, val_fraction).items():
             split_data[key][obj.name] = ids
+        split_data["extra_train"][obj.name] = extra[obj.name]
     write_json_atomic(root / "split.json", split_data)
     return {
         "root": str(root),
@@ -388,4 +403,5 @@ def write_dataset(
         "skipped": skipped,
         "objects": [o.name for o in objs],
         "num_frames": num_frames,
+        "extra_train_frames": int(extra_train_frames),
     }

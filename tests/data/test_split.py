@@ -109,3 +109,60 @@ def test_validating_on_the_test_split_warns_loudly(small_dataset):
     assert _ids(dm.datasets["val"]) <= _ids(PolarPoseDataset(small_dataset, "test", in_size=32, out_size=8))
     with pytest.raises(ValueError, match="val_split"):
         PolarDataModule(str(small_dataset), val_split="train")
+
+
+def _regime(root, extra):
+    kw = {"num_frames": 12, "train_fraction": 0.3, "val_fraction": 0.3, "camera": CAM, "progress": False}
+    return write_dataset(root, ["cup"], extra_train_frames=extra, **kw)
+
+
+def _datamodule(root, extra):
+    dm = PolarDataModule(str(root), ["cup"], in_size=16, out_size=4, num_workers=0, extra_train_frames=extra)
+    dm.setup(None)
+    return {k: sorted(fr["im_id"] for fr in dm.datasets[k].frames) for k in ("train", "val", "test")}
+
+
+def test_a_larger_training_set_keeps_the_test_and_validation_frames(tmp_path):
+    from pppkit.data import EXTRA_TRAIN_START, load_fingerprint
+
+    _regime(tmp_path / "base", 0)
+    _regime(tmp_path / "more", 4)
+    base, more = _datamodule(tmp_path / "base", 0), _datamodule(tmp_path / "more", 4)
+    assert base["test"] == more["test"] and base["val"] == more["val"] and base["test"]
+    extra = list(range(EXTRA_TRAIN_START, EXTRA_TRAIN_START + 4))
+    assert set(more["train"]) == set(base["train"]) | set(extra) and set(base["train"]).isdisjoint(extra)
+    assert load_split(tmp_path / "more")["extra_train"] == {"cup": extra}
+    # the same content, frame by frame: the base frames' files are byte-identical, so is the fingerprint
+    for sub in ("pol", "mask_visib", "gt_nocs_visib"):
+        for path in sorted((tmp_path / "base" / "cup" / sub).iterdir()):
+            assert path.read_bytes() == (tmp_path / "more" / "cup" / sub / path.name).read_bytes()
+    assert load_fingerprint(tmp_path / "base") == load_fingerprint(tmp_path / "more")
+    # a dataset's own base split (the "train" of split.json) never holds the extra frames
+    assert load_split(tmp_path / "more")["train"] == load_split(tmp_path / "base")["train"]
+
+
+def test_growing_the_training_set_renders_only_the_new_frames_and_serves_both_regimes(tmp_path):
+    first = _regime(tmp_path, 0)
+    assert (first["rendered"], first["skipped"]) == (12, 0)
+    grown = _regime(tmp_path, 3)
+    assert (grown["rendered"], grown["skipped"]) == (3, 12)  # the base frames are kept, not invalidated
+    again = _regime(tmp_path, 0)  # the base regime asks again: nothing rendered, the extra frames stay listed
+    assert (again["rendered"], again["skipped"]) == (0, 15)
+    assert len(load_split(tmp_path)["extra_train"]["cup"]) == 3
+    base, more = _datamodule(tmp_path, 0), _datamodule(tmp_path, 2)
+    assert base["test"] == more["test"] and base["val"] == more["val"]
+    assert set(more["train"]) - set(base["train"]) == {100000, 100001}
+    with pytest.raises(ValueError, match=r"has 3 extra training frames on disk; render them first"):
+        _datamodule(tmp_path, 5)
+
+
+def test_extra_frames_are_checked():
+    from pppkit.data import EXTRA_TRAIN_START, with_extra_train
+
+    with pytest.raises(ValueError, match="extra_train_frames must be >= 0"):
+        PolarDataModule("x", ["cup"], extra_train_frames=-1)
+    with pytest.raises(ValueError, match="on-disk dataset"):
+        PolarDataModule(None, ["cup"], extra_train_frames=2)
+    with pytest.raises(ValueError, match="extra training frames"):
+        make_split(EXTRA_TRAIN_START + 1, 0.1, 0, "cup")
+    assert with_extra_train({"train": {"cup": [3]}, "test": {}}, 0) == {"train": {"cup": [3]}, "test": {}}

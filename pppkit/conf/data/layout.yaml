@@ -8,6 +8,7 @@ root: ???
 objects: null                  # object folders to use (null = every object in split.json)
 camera: null                   # unused for on-disk data (scene_camera.json / the paper's camera)
 render: null                   # never render into a real dataset
+extra_train_frames: 0          # also train on this many frames per object of split.json's "extra_train" (pppkit renders)
 batch_size: 16
 val_batch_size: null
 num_workers: 2

@@ -11,10 +11,13 @@ render:                        # pppkit.data.write_dataset arguments
   workers: 2
   train_fraction: 0.1          # training fraction (paper: ~10 % train, 90 % test)
   val_fraction: ${data.val_fraction}  # of the training frames, written to split.json as "val"
+  extra_train_frames: ${data.extra_train_frames}  # training-only frames beyond num_frames (split.json "extra_train")
   config: null                 # SceneConfig fields (distance, num_clutter, bits, noise, mosaic, ...)
   write_depth: true
 overwrite: false               # true: replace a dataset under this root rendered with other settings (fingerprint.json)
 # PolarDataModule arguments
+extra_train_frames: 0          # the data regime: 0 = the base split (paper: ~10 % train); N = also train on N extra
+                               # frames per object (rendered with ids from 100000 on; validation and test unchanged)
 batch_size: 16
 val_batch_size: null
 num_workers: 2
