@@ -1,0 +1,91 @@
+"""The thin-parts studies: their matrices and that every run composes to a valid training config."""
+
+from __future__ import annotations
+
+import pytest
+from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
+
+from pppkit.data import RoiConfig
+from pppkit.models.decoder import SkipDecoder
+from pppkit.study import expand_study, train_overrides
+from pppkit.study.resolvers import register_resolvers
+
+register_resolvers()
+
+
+def _study(name: str):
+    with initialize_config_module("pppkit.conf", version_base="1.3"):
+        return compose("study", [f"study={name}"], return_hydra_config=True).study
+
+
+def _runs(name: str, experiment: str = "demo", only: tuple[str, ...] | None = None) -> dict:
+    """Run name -> the run's composed train config (resolved to plain data, as the job does); ``only``: these runs."""
+    study = _study(name)
+    out = {}
+    with initialize_config_module("pppkit.conf", version_base="1.3"):
+        for run in expand_study(study):
+            if only is None or run.name in only:
+                cfg = compose("train", train_overrides(run, study, experiment))
+                out[run.name] = OmegaConf.to_container(cfg, resolve=True)
+    return out
+
+
+def _valid(cfg: dict) -> None:
+    """What a run needs of its config: a decoder for its sizes, its ROI targets, its data regime rendered."""
+    model, data = cfg["model"], cfg["data"]
+    SkipDecoder([(64, 128, 256, 512)] * 2, model["in_size"], model["out_size"], 8)  # raises on bad sizes
+    RoiConfig(model["in_size"], model["out_size"], targets=data["targets"])
+    assert data["render"]["extra_train_frames"] == data["extra_train_frames"]
+    assert cfg["trainer"]["max_steps"] == 1500 and data["name"] == "study_cpu"
+
+
+def test_thin_drivers_change_one_thing_each_on_the_fork():
+    runs = _runs("thin_drivers")
+    assert sorted(runs) == sorted(f"fork-{v}-s0" for v in ("base", "nearest", "maps32", "more_data", "maps32_more"))
+    for cfg in runs.values():
+        _valid(cfg)
+    base = runs["fork-base-s0"]
+    assert (base["data"]["targets"], base["model"]["out_size"], base["data"]["extra_train_frames"]) == (
+        "coverage",
+        16,
+        0,
+    )
+    assert base["model"]["variant"] == "full" and base["data"]["render"]["train_fraction"] == 0.1
+
+    def changed(name: str) -> set[str]:
+        cfg = runs[f"fork-{name}-s0"]
+        return {f"{g}.{k}" for g in ("model", "data") for k in cfg[g] if cfg[g][k] != base[g][k]}
+
+    assert changed("nearest") == {"data.targets"}
+    assert changed("maps32") == {"model.out_size"} and runs["fork-maps32-s0"]["model"]["in_size"] == 64
+    # the render section follows data.extra_train_frames: only the number of training-only frames changes
+    assert changed("more_data") == {"data.extra_train_frames", "data.render"}
+    assert runs["fork-more_data-s0"]["data"]["render"] == {**base["data"]["render"], "extra_train_frames": 1200}
+    assert changed("maps32_more") == changed("maps32") | changed("more_data")
+
+
+def test_thin_runs_rgb_and_full_on_three_objects_with_one_recipe():
+    names = [r.name for r in expand_study(_study("thin"))]
+    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife", "bottle") for v in ("rgb", "full") for s in (0, 1)]
+    runs = _runs("thin", only=("fork-rgb-s0", "fork-full-s1", "knife-rgb-s1", "bottle-full-s0"))
+    for cfg in runs.values():
+        _valid(cfg)
+        assert (cfg["model"]["out_size"], cfg["data"]["targets"], cfg["data"]["extra_train_frames"]) == (
+            32,
+            "coverage",
+            1200,
+        )
+    assert runs["knife-rgb-s1"]["model"]["variant"] == "rgb" and runs["fork-full-s1"]["model"]["variant"] == "full"
+    # the same data for every variant and seed of an object; the base render is core's (same test frames)
+    assert runs["fork-rgb-s0"]["data"] == runs["fork-full-s1"]["data"]
+    core = _runs("core", only=("fork-full-s0",))["fork-full-s0"]["data"]["render"]
+    assert core == {**runs["fork-rgb-s0"]["data"]["render"], "extra_train_frames": 0}
+    glass = _runs("thin_glass")
+    assert list(glass) == ["bottle-full-s0"] and glass["bottle-full-s0"] == runs["bottle-full-s0"]
+
+
+@pytest.mark.parametrize("name", ["thin", "thin_glass"])
+def test_thin_paper_recipe_keeps_the_paper_size(name):
+    cfg = _runs(name, "paper", only=("bottle-full-s0",))["bottle-full-s0"]
+    assert (cfg["model"]["in_size"], cfg["model"]["out_size"], cfg["data"]["extra_train_frames"]) == (256, 64, 1200)
