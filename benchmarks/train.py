@@ -12,8 +12,8 @@ figure from another run or another process is not comparable):
 
 A step is forward + ``PPPLitModule.compute_loss`` (PoseLoss + GeometryLoss) + backward +
 optimizer step, batch ``--batch``. Per size (``demo``: ResNet-18, ROI 64 -> 16, width 64;
-``cpu``: ResNet-18, ROI 128 -> 32, width 128) it reports samples/s with data loading included
-(batches from a small dataset rendered into a temporary folder in the on-disk layout, read by
+``demo32``: the same with 32x32 maps, ROI 64 -> 32; ``cpu``: ResNet-18, ROI 128 -> 32, width 128)
+it reports samples/s with data loading included (batches from a small dataset rendered into a temporary folder in the on-disk layout, read by
 ``PolarDataModule`` in the main process as the demo does, after one warm-up epoch) and excluded
 (one cached batch), and the speed-up. At the demo size it also times bfloat16 autocast on the
 cached batch in NCHW and channels-last (``bf16_*``), and whether this CPU has bfloat16
@@ -65,6 +65,7 @@ def size_config(size: str, experiment: str | None = None) -> dict[str, Any]:
 
 SIZES: dict[str, dict[str, Any]] = {
     "demo": size_config("small", "demo"),
+    "demo32": size_config("small32", "demo"),  # the demo's network with 32x32 maps (ROI 64 -> 32)
     "cpu": size_config("cpu"),
 }
 Batch = dict[str, Any]

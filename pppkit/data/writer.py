@@ -396,6 +396,8 @@ def write_dataset(
         for key, ids in make_split(num_frames, train_fraction, seed, obj.name, val_fraction).items():
             split_data[key][obj.name] = ids
         split_data["extra_train"][obj.name] = extra[obj.name]
+    if not any(split_data["extra_train"].values()):  # a dataset without extra frames keeps its split.json as it was
+        del split_data["extra_train"]
     write_json_atomic(root / "split.json", split_data)
     return {
         "root": str(root),

@@ -112,21 +112,26 @@ def _sample_digest(sample) -> str:
     return _digest(*(sample[k] for k in sorted(sample)))
 
 
-SIMULATED = {(0, False): "bf84525045d335b8", (3, True): "f838b79283b5e5fd"}
+# per output-grid target kind (RoiConfig.targets): "nearest" pins the samples as they were before coverage targets
+SIMULATED = {
+    "nearest": {(0, False): "bf84525045d335b8", (3, True): "f838b79283b5e5fd"},
+    "coverage": {(0, False): "f9a320676c45b9db", (3, True): "35d7482d3e5810dd"},
+}
 
 
-def simulated_digests() -> dict[tuple[int, bool], str]:
+def simulated_digests(targets: str) -> dict[tuple[int, bool], str]:
     got = {}
-    for index, train in sorted(SIMULATED):
+    for index, train in sorted(SIMULATED[targets]):
         ds = SimulatedPolarDataset(
-            ["teapot", "fork"], length=4, seed=11, camera=CAMERA, in_size=32, out_size=8, train=train
+            ["teapot", "fork"], length=4, seed=11, camera=CAMERA, in_size=32, out_size=8, train=train, targets=targets
         )
         got[index, train] = _sample_digest(ds[index])
     return got
 
 
-def test_simulated_dataset_digest():
-    assert simulated_digests() == SIMULATED
+@pytest.mark.parametrize("targets", sorted(SIMULATED))
+def test_simulated_dataset_digest(targets):
+    assert simulated_digests(targets) == SIMULATED[targets]
 
 
 DISK = {
@@ -135,6 +140,12 @@ DISK = {
     ("train", 1): "4a14c3c257adc646",
     ("test", 0): "3831b208e49b0edf",
     ("test", 1): "1797eb83b4a81939",
+}
+DISK_COVERAGE = {
+    ("train", 0): "31866cbdc8a372e8",
+    ("train", 1): "b99f3f10e8d03787",
+    ("test", 0): "5348aae87ba7e89b",
+    ("test", 1): "d724682023394df6",
 }
 
 
@@ -146,12 +157,17 @@ def disk_digests(tmp_path) -> dict:
         h.update(str(p.relative_to(tmp_path)).encode())
         h.update(p.read_bytes())
     got = {"files": h.hexdigest()[:16]}
-    for split in ("train", "test"):
-        ds = PolarPoseDataset(tmp_path, split, in_size=32, out_size=8, seed=2, num_points=50)
-        for index in (0, 1):
-            got[split, index] = _sample_digest(ds[index])
+    for targets in ("nearest", "coverage"):
+        for split in ("train", "test"):
+            ds = PolarPoseDataset(tmp_path, split, in_size=32, out_size=8, seed=2, num_points=50, targets=targets)
+            for index in (0, 1):
+                got[split, index, targets] = _sample_digest(ds[index])
     return got
 
 
 def test_written_dataset_and_samples_digest(tmp_path):
-    assert disk_digests(tmp_path) == DISK
+    got = disk_digests(tmp_path)
+    assert {k: v for k, v in got.items() if len(k) != 3 or k[2] == "nearest"} == {
+        k if k == "files" else (*k, "nearest"): v for k, v in DISK.items()
+    }
+    assert {k[:2]: v for k, v in got.items() if len(k) == 3 and k[2] == "coverage"} == DISK_COVERAGE
