@@ -29,8 +29,8 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from pppkit.data import ObjectMeta, RoiConfig, clip_window, make_sample
-from pppkit.geometry import crop_roi, crop_roi_coverage
+from pppkit.data import ObjectMeta, make_sample
+from pppkit.geometry import RoiConfig, clip_window, crop_roi, crop_roi_coverage
 from pppkit.sim import DEFAULT_CAMERA, get_object, render_frame
 
 GEOMETRIES = ((64, 16), (64, 32), (128, 32))

@@ -68,7 +68,7 @@ class PolarDataModule(LightningDataModule):
             epoch and brings nothing); with ``num_workers=0`` it lives in the main process.
         targets: the output-grid ground truth: ``"coverage"`` (each cell's covered area fraction,
             coverage-weighted NOCS / normals) or ``"nearest"`` (the cell centre's mask pixel);
-            :class:`~pppkit.data.RoiConfig`.
+            :class:`~pppkit.geometry.RoiConfig`.
         extra_train_frames: train also on the first this many extra training frames of each
             object (``split.json``'s ``"extra_train"``, rendered by
             :func:`~pppkit.data.write_dataset` with ``extra_train_frames``); validation and test

@@ -4,7 +4,7 @@ Both datasets turn a full frame (quadruplet, visible mask, normals, NOCS, pose, 
 ROI sample with :func:`make_sample`: a square ROI around the box (dynamic zoom-in when training,
 the GT or detected box with optional jitter at test), the quadruplet cropped to ``in_size``, the
 targets made at ``out_size`` (by default each cell's covered fraction and coverage-weighted
-NOCS/normals; :attr:`~pppkit.data.RoiConfig.targets`), the ROI's own
+NOCS/normals; :attr:`~pppkit.geometry.RoiConfig.targets`), the ROI's own
 intrinsics, the 2D coordinate map, allocentric rotation, SITE, model points and padded symmetries.
 """
 
@@ -183,7 +183,7 @@ class PolarPoseDataset(_RoiDataset):
             warning; listed in ``.skipped``).
         cache_bytes: byte budget of the in-memory cache of decoded frames (0 = off), or a
             :class:`~pppkit.data.cache.FrameCache` to share with other datasets.
-        targets: ``"coverage"`` or ``"nearest"`` output-grid targets (:class:`~pppkit.data.RoiConfig`).
+        targets: ``"coverage"`` or ``"nearest"`` output-grid targets (:class:`~pppkit.geometry.RoiConfig`).
 
     Frame cache: each sample reads only the window of its frame that any ROI of it can reach
     (:func:`roi_window`), as stored in the PNGs (uint8 / uint16); with ``cache_bytes`` these
@@ -467,7 +467,7 @@ class SimulatedPolarDataset(_RoiDataset):
             :class:`~pppkit.data.augment.PhotometricAugment`, its config mapping, or ``None``.
         num_points: model points per object.
         sym_max_step: continuous symmetry discretisation.
-        targets: ``"coverage"`` or ``"nearest"`` output-grid targets (:class:`~pppkit.data.RoiConfig`).
+        targets: ``"coverage"`` or ``"nearest"`` output-grid targets (:class:`~pppkit.geometry.RoiConfig`).
 
     Example:
         >>> from pppkit.sim import DEFAULT_CAMERA

@@ -6,7 +6,7 @@ import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from pppkit.data import RoiConfig
+from pppkit.geometry import RoiConfig
 from pppkit.models.decoder import SkipDecoder
 from pppkit.study import expand_study, train_overrides
 from pppkit.study.resolvers import register_resolvers
