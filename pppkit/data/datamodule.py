@@ -20,7 +20,7 @@ from .bop_dataset import BopPolarDataset
 from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
 from .sampling import EpochSampler
-from .splits import load_split, with_validation
+from .splits import extra_train_ids, load_split, with_extra_train, with_validation
 
 __all__ = ["PolarDataModule"]
 
@@ -73,6 +73,10 @@ class PolarDataModule(LightningDataModule):
             dataset read by :class:`~pppkit.data.BopPolarDataset`: several objects per frame, mm).
         bop: with ``layout="bop"``, :func:`~pppkit.data.bop_split`'s ``train_split``,
             ``test_split`` and ``targets``.
+        extra_train_frames: train also on the first this many extra training frames of each
+            object (``split.json``'s ``"extra_train"``, rendered by
+            :func:`~pppkit.data.write_dataset` with ``extra_train_frames``); validation and test
+            keep the base frames, so a larger training set is scored on the same test frames.
 
     Example:
         >>> dm = PolarDataModule(None, ["can"], roi={"in_size": 32, "out_size": 8}, batch_size=2, num_workers=0,
@@ -110,11 +114,19 @@ class PolarDataModule(LightningDataModule):
         etas: float | Mapping[str, float] | None = None,
         layout: str = "pppkit",
         bop: Mapping[str, Any] | None = None,
+        extra_train_frames: int = 0,
     ) -> None:
         super().__init__()
         if layout not in ("pppkit", "bop"):
             raise ValueError(f"layout must be 'pppkit' (split.json, one folder per object) or 'bop', got {layout!r}")
         self.layout, self.bop = layout, dict(bop or {})
+        extra_train_ids(extra_train_frames)  # checks the count
+        if extra_train_frames and root is None:
+            raise ValueError(
+                "extra_train_frames: extra training frames are frames of an on-disk dataset "
+                "(root=None simulates on the fly: set train_length)"
+            )
+        self.extra_train_frames = int(extra_train_frames)
         if etas is not None and root is None:
             raise ValueError(
                 "etas: the refractive-index override applies to on-disk datasets (root=None simulates on the fly)"
@@ -181,7 +193,7 @@ class PolarDataModule(LightningDataModule):
         split = "train" if train else (self.val_split if stage == "val" else "test")
         bop = self.layout == "bop"
         split_data = bop_split(self.root, **self.bop) if bop else load_split(self.root)
-        ids = with_validation(split_data, self.val_fraction)[split]
+        ids = with_extra_train(with_validation(split_data, self.val_fraction), self.extra_train_frames)[split]
         etas = self.etas
         if isinstance(etas, (int, float)) and not bop:  # one index for every object of the split
             names = [self.objects] if isinstance(self.objects, str) else (self.objects or ids)

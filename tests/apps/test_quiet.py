@@ -67,10 +67,10 @@ def test_export_parity_check_warns_nothing_for_outputs_that_need_grad():
 
 
 def _tiny_net():
-    from pppkit.models import PPPNet
+    from pppkit.config import instantiate_config
 
     torch.manual_seed(0)
-    return PPPNet(**plain(compose("train", ["model/size=tiny"]).model)).eval()
+    return instantiate_config(compose("train", ["model/size=tiny"]).model).eval()
 
 
 @pytest.mark.slow

@@ -93,10 +93,11 @@ def _as_tensor_free(sample: Mapping) -> dict[str, np.ndarray]:
 
 
 def _simulated_samples() -> dict[str, dict[str, np.ndarray]]:
+    # nearest targets, as the reference was written; coverage targets have analytic tests (tests/geometry, tests/data)
     out = {}
     for index, train in ((0, False), (3, True)):
         ds = SimulatedPolarDataset(
-            ["teapot", "fork"], length=4, seed=11, camera=CAMERA, in_size=32, out_size=8, train=train
+            ["teapot", "fork"], length=4, seed=11, camera=CAMERA, in_size=32, out_size=8, train=train, targets="nearest"
         )
         out[f"simulated/{index}/{train}"] = _as_tensor_free(ds[index])
     return out
@@ -109,7 +110,7 @@ def _disk_dataset(root: Path) -> tuple[dict[str, object], dict[str, dict[str, np
     jsons = {k: json.loads(p.read_text()) for k, p in files.items() if k.endswith(".json") and "/.frames/" not in k}
     samples = {}
     for split in ("train", "test"):
-        ds = PolarPoseDataset(root, split, in_size=32, out_size=8, seed=2, num_points=50)
+        ds = PolarPoseDataset(root, split, in_size=32, out_size=8, seed=2, num_points=50, targets="nearest")
         for index in (0, 1):
             samples[f"disk/{split}/{index}"] = _as_tensor_free(ds[index])
     return {"paths": sorted(files), "json": jsons}, samples

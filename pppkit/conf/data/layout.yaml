@@ -8,6 +8,7 @@ root: ???
 objects: null                  # object folders to use (null = every object in split.json)
 camera: null                   # unused for on-disk data (scene_camera.json / the paper's camera)
 render: null                   # never render into a real dataset
+extra_train_frames: 0          # also train on this many frames per object of split.json's "extra_train" (pppkit renders)
 batch_size: 16
 val_batch_size: null
 num_workers: 2
@@ -19,6 +20,8 @@ roi:                           # pppkit.geometry.RoiConfig: the ROI geometry of 
   zoom_scale: [0.75, 1.25]     # dynamic zoom-in at training
   zoom_shift: 0.25
   bbox_jitter: 0.0             # test-time box jitter (fraction of the box size)
+  targets: coverage            # output-grid ground truth: coverage (each cell's covered area fraction, coverage-weighted
+                               # NOCS / normals) | nearest (the mask pixel at each cell centre: loses parts thinner than a cell)
 test_bbox: gt                  # pred: use root/<object>/pred_bbox.json detections at test time
 test_detections: null           # with test_bbox=pred: a BOP detections JSON instead of pred_bbox.json (docs/metrics.md)
 num_points: 1000

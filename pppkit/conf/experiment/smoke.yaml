@@ -8,7 +8,7 @@ defaults:
   - override /model/size: tiny
   - override /trainer: cpu
 
-model:
+model_size:
   encoder_width: 16               # ResNet-18 at a quarter of its width: seconds per step, not tens
 
 data:
