@@ -109,7 +109,9 @@ def test_round_trip_gives_back_the_samples(small_dataset, tmp_path):
 
 def test_datamodule_reads_a_bop_dataset(multi):
     _, out = multi
-    dm = PolarDataModule(str(out), layout="bop", roi={"in_size": 32, "out_size": 8}, batch_size=2, num_workers=0, cache_bytes=0)
+    dm = PolarDataModule(
+        str(out), layout="bop", roi={"in_size": 32, "out_size": 8}, batch_size=2, num_workers=0, cache_bytes=0
+    )
     dm.setup("fit")
     assert len(dm.datasets["train"]) + len(dm.datasets["val"]) == sum(
         len(v) for v in (dm.datasets["train"].frames, dm.datasets["val"].frames)

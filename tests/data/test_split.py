@@ -119,7 +119,9 @@ def _regime(root, extra):
 
 
 def _datamodule(root, extra):
-    dm = PolarDataModule(str(root), ["cup"], in_size=16, out_size=4, num_workers=0, extra_train_frames=extra)
+    dm = PolarDataModule(
+        str(root), ["cup"], roi={"in_size": 16, "out_size": 4}, num_workers=0, extra_train_frames=extra
+    )
     dm.setup(None)
     return {k: sorted(fr["im_id"] for fr in dm.datasets[k].frames) for k in ("train", "val", "test")}
 

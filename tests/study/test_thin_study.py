@@ -6,6 +6,7 @@ import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
+from pppkit.config import config_differences
 from pppkit.geometry import RoiConfig
 from pppkit.models.decoder import SkipDecoder
 from pppkit.study import expand_study, train_overrides
@@ -35,7 +36,7 @@ def _valid(cfg: dict) -> None:
     """What a run needs of its config: a decoder for its sizes, its ROI targets, its data regime rendered."""
     model, data = cfg["model"], cfg["data"]
     SkipDecoder([(64, 128, 256, 512)] * 2, model["in_size"], model["out_size"], 8)  # raises on bad sizes
-    RoiConfig(model["in_size"], model["out_size"], targets=data["targets"])
+    assert RoiConfig.from_any(data["roi"]).out_size == model["out_size"]  # the ROI follows the model's sizes
     assert data["render"]["extra_train_frames"] == data["extra_train_frames"]
     assert cfg["trainer"]["max_steps"] == 1500 and data["name"] == "study_cpu"
 
@@ -46,21 +47,26 @@ def test_thin_drivers_change_one_thing_each_on_the_fork():
     for cfg in runs.values():
         _valid(cfg)
     base = runs["fork-base-s0"]
-    assert (base["data"]["targets"], base["model"]["out_size"], base["data"]["extra_train_frames"]) == (
+    assert (base["data"]["roi"]["targets"], base["model"]["out_size"], base["data"]["extra_train_frames"]) == (
         "coverage",
         16,
         0,
     )
-    assert base["model"]["variant"] == "full" and base["data"]["render"]["train_fraction"] == 0.1
+    assert (
+        sorted(base["model"]["branches"]) == ["physical", "polar"] and base["data"]["render"]["train_fraction"] == 0.1
+    )
 
     def changed(name: str) -> set[str]:
         cfg = runs[f"fork-{name}-s0"]
-        return {f"{g}.{k}" for g in ("model", "data") for k in cfg[g] if cfg[g][k] != base[g][k]}
+        return {f"{g}.{k}" for g in ("model", "data") for k in config_differences(cfg[g], base[g])}
 
     assert changed("nearest") == {"data.roi.targets"}
-    assert changed("maps32") == {"model.out_size"} and runs["fork-maps32-s0"]["model"]["in_size"] == 64
+    assert (
+        changed("maps32") == {"model.out_size", "data.roi.out_size"}
+        and runs["fork-maps32-s0"]["model"]["in_size"] == 64
+    )
     # the render section follows data.extra_train_frames: only the number of training-only frames changes
-    assert changed("more_data") == {"data.extra_train_frames", "data.render"}
+    assert changed("more_data") == {"data.extra_train_frames", "data.render.extra_train_frames"}
     assert runs["fork-more_data-s0"]["data"]["render"] == {**base["data"]["render"], "extra_train_frames": 1200}
     assert changed("maps32_more") == changed("maps32") | changed("more_data")
 
@@ -71,12 +77,12 @@ def test_thin_runs_rgb_and_full_on_three_objects_with_one_recipe():
     runs = _runs("thin", only=("fork-rgb-s0", "fork-full-s1", "knife-rgb-s1", "bottle-full-s0"))
     for cfg in runs.values():
         _valid(cfg)
-        assert (cfg["model"]["out_size"], cfg["data"]["targets"], cfg["data"]["extra_train_frames"]) == (
+        assert (cfg["model"]["out_size"], cfg["data"]["roi"]["targets"], cfg["data"]["extra_train_frames"]) == (
             32,
             "coverage",
             1200,
         )
-    assert runs["knife-rgb-s1"]["model"]["variant"] == "rgb" and runs["fork-full-s1"]["model"]["variant"] == "full"
+    assert runs["knife-rgb-s1"]["model"]["branches"]["rgb"] and runs["fork-full-s1"]["model"]["branches"]["physical"]
     # the same data for every variant and seed of an object; the base render is core's (same test frames)
     assert runs["fork-rgb-s0"]["data"] == runs["fork-full-s1"]["data"]
     core = _runs("core", only=("fork-full-s0",))["fork-full-s0"]["data"]["render"]
