@@ -25,9 +25,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf
 
-from pppkit.config import plain
-from pppkit.models import INPUT_NAMES, PoseGraph, PPPNet, example_inputs, export_onnx, max_abs_differences, onnx_session
+from pppkit.apps.compose import compose
+from pppkit.config import instantiate_config, plain
+from pppkit.models import INPUT_NAMES, PoseGraph, example_inputs, export_onnx, max_abs_differences, onnx_session
 
 
 def median_ms(fn: Callable[[], object], iters: int) -> float:
@@ -40,13 +42,6 @@ def median_ms(fn: Callable[[], object], iters: int) -> float:
     return 1e3 * statistics.median(times)
 
 
-def model_config(size: str) -> dict:
-    from hydra import compose, initialize_config_module
-
-    with initialize_config_module("pppkit.conf", version_base="1.3"):
-        return plain(compose("train", overrides=[f"model/size={size}"]).model)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="tiny", choices=["tiny", "small", "cpu", "paper"])
@@ -56,8 +51,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    cfg = model_config(args.size)
-    net = PPPNet(**{**cfg, "channels_last": False}).eval()  # the graph is NCHW: time eager in the same layout
+    # the graph is NCHW: time eager in the same layout
+    cfg = compose("train", [f"model/size={args.size}", "model.channels_last=false"])
+    net = instantiate_config(plain(OmegaConf.to_container(cfg.model, resolve=True))).eval()
+    size = OmegaConf.to_container(cfg.model_size, resolve=True)
     inputs = example_inputs(net, batch=args.batch, seed=1)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
@@ -81,7 +78,7 @@ def main() -> None:
             {
                 "benchmark": "export",
                 "size": args.size,
-                "model": {k: cfg[k] for k in ("encoder_depth", "in_size", "out_size", "decoder_width")},
+                "model": {k: size[k] for k in ("encoder_depth", "in_size", "out_size", "decoder_width")},
                 "batch": args.batch,
                 "threads": args.threads,
                 "iters": args.iters,

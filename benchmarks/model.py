@@ -35,13 +35,16 @@ from collections.abc import Callable
 import torch
 from tqdm import tqdm
 
+from pppkit.apps.compose import model_config
+from pppkit.config import instantiate_config
 from pppkit.geometry import coordinate_map
 from pppkit.losses import GeometryLoss, PoseLoss
 from pppkit.models import PPPNet
 
+#: the full model (conf/model/pppnet.yaml) at two sizes; NCHW: the float32 reference layout of the timings
 CONFIGS = {
-    "paper": {"encoder_depth": 34, "in_size": 256, "out_size": 64, "decoder_width": 256},
-    "reduced": {"encoder_depth": 18, "in_size": 128, "out_size": 32, "decoder_width": 128},
+    "paper": ["model/size=paper", "model.channels_last=false"],
+    "reduced": ["model/size=cpu", "model.channels_last=false"],
 }
 
 
@@ -82,23 +85,19 @@ def median_time(fn: Callable[[], object], iters: int, desc: str) -> float:
     return statistics.median(times)
 
 
-def forward_args(b: dict[str, torch.Tensor]) -> tuple:
-    return b["quad"], b["eta"], b["coords2d"], b["extents"], b["K_roi"]
-
-
 def rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
 def bench_training(cfg: dict, B: int, iters: int) -> dict:
     torch.manual_seed(0)
-    net = PPPNet(**cfg).train()
+    net = instantiate_config(cfg).train()
     opt = torch.optim.Adam(net.parameters(), lr=1e-4, fused=True)  # fused: the CPU-friendly Adam
     pose_loss, geo_loss = PoseLoss(), GeometryLoss()
     b = make_batch(B, cfg["in_size"], cfg["out_size"])
 
     def step() -> None:
-        out = net(*forward_args(b))
+        out = net(b)
         lp, _ = pose_loss(out.R_allo, b["R_allo"], out.site, b["site"], b["points"], b["extents"])
         lg, _ = geo_loss(out.mask_logits, out.nocs, out.normals, b["mask"], b["nocs"], b["normals"])
         opt.zero_grad(set_to_none=True)
@@ -116,19 +115,22 @@ def bench_training(cfg: dict, B: int, iters: int) -> dict:
 
 def bench_inference(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
     b = make_batch(B, cfg["in_size"], cfg["out_size"], seed=1)
-    args = forward_args(b)
 
     def fp32() -> None:
         with torch.inference_mode():
-            net(*args)
+            net(b)
 
     t32 = median_time(fp32, iters, f"infer fp32 B={B}")
     with torch.inference_mode():
-        ref = net(*args)
-    fast = net.infer(*args, bf16=True)  # converts the weights to channels-last once (kept for the timing below)
-    t16 = median_time(lambda: net.infer(*args, bf16=True), iters, f"infer bf16 B={B}")
+        ref = net(b)
+    fast = net.infer(b, bf16=True)  # converts the weights to channels-last once (kept for the timing below)
+    t16 = median_time(lambda: net.infer(b, bf16=True), iters, f"infer bf16 B={B}")
     net.to(memory_format=torch.contiguous_format)  # back to the float32 layout for the next measurement
-    diff = {name: round(float((a - f).abs().max()), 5) for name, a, f in zip(ref._fields, ref, fast) if a is not None}
+    diff = {
+        name: round(float((a - getattr(fast, name)).abs().max()), 5)
+        for name, a in ref._asdict().items()
+        if a is not None and name != "priors"  # the priors run in float32 on both paths
+    }
     return {
         "fp32_roi_per_s": round(B / t32, 3),
         "bf16_channels_last_roi_per_s": round(B / t16, 3),
@@ -148,7 +150,7 @@ def bench_stages(net: PPPNet, B: int, iters: int, cfg: dict) -> dict:
             t1 = time.perf_counter()
             pyramids = net.encode(b["quad"], priors)
             t2 = time.perf_counter()
-            maps = net.decode(pyramids)
+            maps = net.heads(net.decoder(pyramids))
             t3 = time.perf_counter()
             net.pnp(net.pnp_input(maps, b["coords2d"]), b["extents"])
             t4 = time.perf_counter()
@@ -178,14 +180,15 @@ def main() -> None:
         "cpu": platform.processor() or platform.machine(),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
-        "variant": "full/dual",
+        "model": "pppnet",
         "note": "medians; shared machine, timings noisy; bf16 accuracy measured on a randomly initialised network and random inputs",
     }
     for name in args.configs:
-        cfg = CONFIGS[name]
+        cfg = model_config("pppnet", CONFIGS[name])
         with torch.device("meta"):
-            params = sum(p.numel() for p in PPPNet(**cfg).parameters())
-        entry: dict = {"config": cfg, "params": params, "train": {}, "inference": {}}
+            params = sum(p.numel() for p in instantiate_config(cfg).parameters())
+        sizes = {k: cfg[k] for k in ("in_size", "out_size")}
+        entry: dict = {"config": CONFIGS[name], "sizes": sizes, "params": params, "train": {}, "inference": {}}
         for B in args.batches:
             if name == "paper" and B >= 32 and not args.paper_b32_train:
                 entry["train"][f"b{B}"] = {
@@ -194,7 +197,7 @@ def main() -> None:
                 continue
             entry["train"][f"b{B}"] = bench_training(cfg, B, args.iters_b32 if B >= 32 else args.iters)
         torch.manual_seed(0)
-        net = PPPNet(**cfg).eval()
+        net = instantiate_config(cfg).eval()
         for B in args.batches:
             entry["inference"][f"b{B}"] = bench_inference(net, B, args.iters_b32 if B >= 32 else args.iters, cfg)
         entry["stages_b8"] = bench_stages(net, 8, args.iters, cfg)

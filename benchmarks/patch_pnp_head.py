@@ -77,7 +77,7 @@ def train_head(
 ) -> dict[str, Any]:
     """Train one head; its held-out rotation error curve (every 200 steps) and final SITE error."""
     torch.manual_seed(seed)
-    head = PatchPnP(in_channels=8, in_size=SMALL["out_size"], **{**SMALL["patch_pnp"], **head_kwargs})
+    head = PatchPnP(in_channels=8, in_size=SMALL["out_size"], **{**SMALL["pnp"], **head_kwargs})
     loss_fn = PoseLoss(**loss_kwargs)
     opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-2)
     sched = warmup_cosine(opt, steps, warmup_steps=50, min_factor=0.01)
@@ -122,13 +122,10 @@ def main() -> None:
     dm = PolarDataModule(
         args.root,
         args.objects,
-        in_size=SMALL["in_size"],
-        out_size=SMALL["out_size"],
+        roi={"in_size": SMALL["in_size"], "out_size": SMALL["out_size"], "zoom_scale": (0.9, 1.1), "zoom_shift": 0.1},
         batch_size=16,
         num_workers=0,
         pin_memory=False,
-        zoom_scale=(0.9, 1.1),
-        zoom_shift=0.1,
         val_fraction=0.05,
     )
     dm.setup("fit")

@@ -6,13 +6,14 @@ figure from another run or another process is not comparable):
 - ``fp32_eager``: the training step as it was: float32, NCHW weights, Adam (foreach), the
   dataset decoding every PNG each time (``cache_bytes=0``);
 - ``default``: what the configs now train with: ``trainer/cpu.yaml``'s ``precision``
-  (``bf16-mixed`` = bfloat16 autocast around forward and loss, as Lightning does),
-  ``model/pppnet.yaml``'s ``channels_last``, the demo's optimizer (``optim/adamw.yaml``) and the
+  (``bf16-mixed`` = bfloat16 autocast around forward and loss, as Lightning does), the composed
+  model config's ``channels_last`` (``model/pppnet.yaml``), the demo's optimizer (``optim/adamw.yaml``) and the
   data module's frame cache (``cache_bytes``, its default budget; PNGs decoded once).
 
 A step is forward + ``PPPLitModule.compute_loss`` (PoseLoss + GeometryLoss) + backward +
-optimizer step, batch ``--batch``. Per size (``demo``: ResNet-18, ROI 64 -> 16, width 64;
-``cpu``: ResNet-18, ROI 128 -> 32, width 128) it reports samples/s with data loading included
+optimizer step, batch ``--batch``. Per size (``demo``: the full model of ``experiment=demo``,
+ResNet-18 of width 32, ROI 64 -> 16, decoder width 64; ``cpu``: ``model/size=cpu``, ResNet-18,
+ROI 128 -> 32, width 128) it reports samples/s with data loading included
 (batches from a small dataset rendered into a temporary folder in the on-disk layout, read by
 ``PolarDataModule`` in the main process as the demo does, after one warm-up epoch) and excluded
 (one cached batch), and the speed-up. At the demo size it also times bfloat16 autocast on the
@@ -39,6 +40,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import nullcontext
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,8 @@ from hydra.utils import get_class
 from omegaconf import OmegaConf
 
 import pppkit
+from pppkit.apps.compose import compose
+from pppkit.config import instantiate_config, plain
 from pppkit.data import DEFAULT_CAMERA, PolarDataModule, write_dataset
 from pppkit.metrics import rotation_error
 from pppkit.models import cpu_has_native_bf16
@@ -54,20 +58,25 @@ from pppkit.training.module import PPPLitModule
 
 CONF = Path(pppkit.__file__).parent / "conf"
 
-
-def size_config(size: str, experiment: str | None = None) -> dict[str, Any]:
-    """A ``conf/model/size`` entry, with an experiment's ``model`` overrides applied (its network, not its variant)."""
-    cfg = OmegaConf.load(CONF / f"model/size/{size}.yaml")
-    if experiment is not None:
-        cfg = OmegaConf.merge(cfg, OmegaConf.load(CONF / f"experiment/{experiment}.yaml").get("model", {}))
-    return dict(OmegaConf.to_container(cfg))
-
-
-SIZES: dict[str, dict[str, Any]] = {
-    "demo": size_config("small", "demo"),
-    "cpu": size_config("cpu"),
-}
+#: size name -> train-config overrides; the demo's network is the experiment's (its size and Patch-PnP width)
+SIZES: dict[str, list[str]] = {"demo": ["experiment=demo"], "cpu": ["model/size=cpu"]}
 Batch = dict[str, Any]
+
+
+@cache
+def _composed(name: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    cfg = compose("train", SIZES[name])
+    return plain(OmegaConf.to_container(cfg.model, resolve=True)), OmegaConf.to_container(cfg.model_size, resolve=True)
+
+
+def model_config(name: str) -> dict[str, Any]:
+    """The composed ``model`` node of a size of :data:`SIZES` (plain data, ``_target_`` included)."""
+    return _composed(name)[0]
+
+
+def size_figures(name: str) -> dict[str, Any]:
+    """The ``model_size`` node of a size of :data:`SIZES` (depths, widths, ROI sides), for the JSON."""
+    return _composed(name)[1]
 
 
 def default_path() -> dict[str, Any]:
@@ -75,7 +84,7 @@ def default_path() -> dict[str, Any]:
     optim = OmegaConf.to_container(OmegaConf.load(CONF / "optim/adamw.yaml"))
     return {
         "precision": str(OmegaConf.load(CONF / "trainer/cpu.yaml").precision),
-        "channels_last": bool(OmegaConf.load(CONF / "model/pppnet.yaml").get("channels_last", False)),
+        "channels_last": bool(compose("train").model.channels_last),
         "optim": optim,
         "cache_bytes": inspect.signature(PolarDataModule).parameters["cache_bytes"].default,
     }
@@ -105,8 +114,8 @@ class Trainer:
     def __init__(self, size: Mapping[str, Any], path: Mapping[str, Any], seed: int = 0) -> None:
         torch.manual_seed(seed)
         # eager priors in both paths: the compiled kernel's first call costs a minute on this CPU and is shared
-        model = {**size, "channels_last": path["channels_last"], "priors": {"compile": False}}
-        self.module = PPPLitModule(model=model, objects=[])
+        model = {**size, "channels_last": path["channels_last"], "priors": {**size["priors"], "compile": False}}
+        self.module = PPPLitModule(model=instantiate_config(model), model_config=model, objects=[])
         self.opt = make_optimizer(self.module.parameters(), path["optim"])
         self.bf16 = path["precision"].startswith("bf16")
         self.losses: list[float] = []
@@ -136,8 +145,7 @@ def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int
     dm = PolarDataModule(
         root,
         ["can"],
-        in_size=size["in_size"],
-        out_size=size["out_size"],
+        roi={"in_size": size["in_size"], "out_size": size["out_size"]},
         batch_size=batch,
         num_workers=0,
         pin_memory=False,
@@ -185,7 +193,7 @@ def throughput(
     with_loading = interleaved({p: loaded(p) for p in paths}, steps)
     without = interleaved({p: compute(t) for p, t in trainers.items()}, steps)
     out: dict[str, Any] = {
-        "config": dict(size),
+        "config": size_figures(name),
         "with_loading": {**with_loading, "speedup": round(with_loading["default"] / with_loading["fp32_eager"], 3)},
         "without_loading": {**without, "speedup": round(without["default"] / without["fp32_eager"], 3)},
     }
@@ -203,7 +211,7 @@ def throughput(
 
 
 def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
-    size = SIZES["demo"]
+    size = model_config("demo")
     # the same optimizer in both: the parity of precision and layout only
     paths = {"fp32_eager": fp32_path(), "default": default_path()}
     trainers = {p: Trainer(size, {**spec, "optim": PARITY_OPTIM}) for p, spec in paths.items()}
@@ -270,7 +278,7 @@ def main() -> None:
         )
         result["render_s"] = round(time.perf_counter() - t0, 1)
         for name in args.sizes:
-            result[name] = throughput(root, name, SIZES[name], args.batch, args.steps, args.warm_epochs)
+            result[name] = throughput(root, name, model_config(name), args.batch, args.steps, args.warm_epochs)
             load.append(os.getloadavg()[0])
         if args.parity_steps > 0:
             result["parity"] = parity(root, args.batch, args.parity_steps, args.eval_rois)

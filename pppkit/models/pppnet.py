@@ -97,9 +97,11 @@ class PPPNet(PoseModel):
             ``encoder(in_channels=block.out_channels)``, which maps that input to a feature
             pyramid and lists its ``channels`` per level (:class:`ResNetEncoder`). Branch after
             branch, as the paper's network was built: the same seed gives the same weights.
-        decoder: a factory ``decoder(encoder_channels, in_size, out_size)`` → :class:`SkipDecoder`
-            (with ``width``), called once the encoders exist.
-        heads: a factory ``heads(in_channels)`` → :class:`GeometryHeads`.
+        decoder: a factory ``decoder(encoder_channels=, in_size=, out_size=)`` →
+            :class:`SkipDecoder` (with ``width``), called once the encoders exist.
+        heads: a factory ``heads(in_channels=)`` → :class:`GeometryHeads`.
+            The arguments PPPNet supplies to a factory must not be preset in it (a ``ValueError``
+            names them): they follow from the blocks it connects.
         pnp: a factory ``pnp(in_channels, in_size)`` → :class:`~pppkit.pnp.PatchPnP`, or None (no
             learned PnP head: poses from RANSAC-PnP only).
         priors: the physical-priors layer, or None when no branch needs priors.
@@ -176,11 +178,12 @@ class PPPNet(PoseModel):
             pretrained = read_encoder_weights(encoder_weights)
             for encoder in self.encoders.values():
                 load_pretrained_encoder(encoder, pretrained, source=str(encoder_weights))
-        self.decoder = decoder([encoder.channels for encoder in self.encoders.values()], in_size, out_size)
-        self.heads = heads(self.decoder.width)
+        channels = [encoder.channels for encoder in self.encoders.values()]
+        self.decoder = _build(decoder, "decoder", encoder_channels=channels, in_size=in_size, out_size=out_size)
+        self.heads = _build(heads, "heads", in_channels=self.decoder.width)
         self.predicts_normals = self.heads.normals is not None
         pnp_channels = 3 + 3 * self.predicts_normals + (mask_attention == "concat") + coord_channels
-        self.pnp = None if pnp is None else pnp(in_channels=pnp_channels, in_size=out_size)
+        self.pnp = None if pnp is None else _build(pnp, "pnp", in_channels=pnp_channels, in_size=out_size)
         self.predicts_pose = self.pnp is not None
         self.channels_last = bool(channels_last)
         if self.channels_last:
@@ -277,6 +280,15 @@ class PPPNet(PoseModel):
             return self.head(maps, batch)
 
 
+def _build(factory: Callable[..., nn.Module], where: str, **supplied: object) -> nn.Module:
+    """``factory(**supplied)``, refusing a partial that presets an argument PPPNet supplies (it would be silently replaced)."""
+    clash = sorted(set(supplied) & set(getattr(factory, "keywords", None) or {}))
+    if clash:
+        shown = ", ".join(f"{where}.{k}" for k in clash)
+        raise ValueError(f"{shown}: set by PPPNet from the blocks it connects (remove it from the config)")
+    return factory(**supplied)
+
+
 def _build_branch(
     name: str, branch: Mapping[str, Callable[..., nn.Module]], priors: PolarPriors | None, image_channels: int
 ) -> tuple[nn.Module, nn.Module]:
@@ -302,7 +314,7 @@ def _build_branch(
         raise ValueError(
             f"branches.{name}.fusion.polar_channels must be {want} with priors.per_channel={priors.per_channel}, got {polar}"
         )
-    encoder = branch["encoder"](in_channels=fusion.out_channels)
+    encoder = _build(branch["encoder"], f"branches.{name}.encoder", in_channels=fusion.out_channels)
     if not hasattr(encoder, "channels"):
         raise TypeError(
             f"branches.{name}.encoder ({type(encoder).__name__}) must list its feature channels per level in .channels"

@@ -2,28 +2,30 @@
 
 from __future__ import annotations
 
+from functools import cache
+from typing import Any
+
 import pytest
 import torch
 
+from pppkit.apps.compose import model_config
+from pppkit.config import instantiate_config
 from pppkit.inference.predictor import Predictor
-from pppkit.models import PPPNet
 from pppkit.polar import estimate_refractive_index, render_polarisation, sphere_normals
 
-MODEL = {
-    "encoder_depth": 18,
-    "decoder_width": 32,
-    "in_size": 64,
-    "out_size": 16,
-    "patch_pnp": {"hidden": 32, "fc_dims": [64, 32], "num_groups": 8},
-}
 CENTER, RADIUS = (0.1, -0.05, 2.0), 0.5
+
+
+@cache
+def _model() -> dict[str, Any]:
+    return model_config("pppnet", ["model/size=tiny"])  # ResNet-18, ROI 64 -> 16, decoder 32; composed once
 
 
 def _predictor() -> Predictor:
     torch.manual_seed(0)
-    net = PPPNet(**MODEL)
+    net = instantiate_config(_model())
     ckpt = {
-        "hyper_parameters": {"model": MODEL, "objects": [{"obj_id": 1, "eta": 1.5, "extents": [1.0, 1.0, 1.0]}]},
+        "hyper_parameters": {"model": _model(), "objects": [{"obj_id": 1, "eta": 1.5, "extents": [1.0, 1.0, 1.0]}]},
         "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
     }
     return Predictor(ckpt)

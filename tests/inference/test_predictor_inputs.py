@@ -1,23 +1,22 @@
-"""The Predictor's batch goes through PPPNet's input checks (predict_rois no longer skips them)."""
+"""The Predictor's batch goes through the pose model's input checks (predict_rois no longer skips them)."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
+from pppkit.apps.compose import model_config
+from pppkit.config import instantiate_config
 from pppkit.inference.predictor import Predictor
 from pppkit.inference.rois import predict_rois
-from pppkit.models import PPPNet
-
-MODEL = {"encoder_depth": 18, "decoder_width": 32, "in_size": 32, "out_size": 8,
-         "patch_pnp": {"hidden": 32, "fc_dims": [64, 32], "num_groups": 8}}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def predictor() -> Predictor:
     torch.manual_seed(0)
-    net = PPPNet(**MODEL)
-    ckpt = {"hyper_parameters": {"model": MODEL, "objects": [{"obj_id": 1, "eta": 1.5, "extents": [0.1, 0.1, 0.1]}]},
+    model = model_config("pppnet", ["model/size=tiny", "model_size.in_size=32", "model_size.out_size=8"])
+    net = instantiate_config(model)
+    ckpt = {"hyper_parameters": {"model": model, "objects": [{"obj_id": 1, "eta": 1.5, "extents": [0.1, 0.1, 0.1]}]},
             "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}}  # fmt: skip
     return Predictor(ckpt, methods=("patch",))
 
@@ -34,7 +33,11 @@ def test_good_batch_predicts(predictor):
 
 @pytest.mark.parametrize(
     "key, value, name",
-    [("coords2d", torch.zeros(1, 2, 4, 4), "coords2d"), ("extents", torch.zeros(1, 2), "extents")],
+    [
+        ("coords2d", torch.zeros(1, 2, 4, 4), "coords2d"),
+        ("extents", torch.zeros(1, 2), "extents"),
+        ("K_roi", torch.eye(3), "K_roi"),
+    ],
 )
 def test_bad_batch_raises_naming_the_input(predictor, key, value, name):
     batch = {**_batch(predictor), key: value}

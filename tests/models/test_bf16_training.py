@@ -3,19 +3,28 @@
 from __future__ import annotations
 
 import warnings
+from functools import cache
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
-from omegaconf import OmegaConf
 from torch import nn
 
-import pppkit
+from pppkit.apps.compose import compose, model_config
+from pppkit.config import instantiate_config
 from pppkit.losses import GeometryLoss, PoseLoss
 from pppkit.models import PPPNet, pppnet
 
-CONF = Path(pppkit.__file__).parent / "conf"
-TINY = OmegaConf.to_container(OmegaConf.load(CONF / "model/size/tiny.yaml"))
+
+@cache
+def _tiny_config() -> dict[str, Any]:
+    return model_config("pppnet", ["model/size=tiny"])  # Hydra composes once for the module
+
+
+def tiny(channels_last: bool = False) -> PPPNet:
+    """A fresh tiny PPP-Net (weights from the current seed), NCHW unless ``channels_last``."""
+    return instantiate_config({**_tiny_config(), "channels_last": channels_last})
 
 
 def batch(B: int = 4, S: int = 64, s: int = 16) -> dict[str, torch.Tensor]:
@@ -39,7 +48,7 @@ def batch(B: int = 4, S: int = 64, s: int = 16) -> dict[str, torch.Tensor]:
 
 
 def loss_of(net: PPPNet, b: dict[str, torch.Tensor]) -> torch.Tensor:
-    out = net(b["quad"], b["eta"], b["coords2d"], b["extents"], b["K_roi"])
+    out = net(b)
     lp, _ = PoseLoss()(out.R_allo, b["R_allo"], out.site, b["site"], b["points"], b["extents"])
     lg, _ = GeometryLoss()(out.mask_logits, out.nocs, out.normals, b["mask"], b["nocs"], b["normals"])
     return lp + lg
@@ -47,7 +56,7 @@ def loss_of(net: PPPNet, b: dict[str, torch.Tensor]) -> torch.Tensor:
 
 def test_bf16_training_steps_are_finite_and_learn() -> None:
     torch.manual_seed(0)
-    net = PPPNet(**TINY, channels_last=True).train()
+    net = tiny(channels_last=True).train()
     before = [p.detach().clone() for p in net.parameters()]
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     b = batch(B=2)
@@ -77,7 +86,7 @@ def conv_weights(net: nn.Module) -> list[torch.Tensor]:
 def test_channels_last_holds_through_training_and_checkpoints(tmp_path: Path) -> None:
     """Every convolution computes in NHWC (no NCHW reorders), through a step and a weights_only reload."""
     torch.manual_seed(0)
-    net = PPPNet(**TINY, channels_last=True).train()
+    net = tiny(channels_last=True).train()
     outputs: list[bool] = []
     hooks = [
         m.register_forward_hook(lambda m, i, o: outputs.append(o.is_contiguous(memory_format=torch.channels_last)))
@@ -95,10 +104,10 @@ def test_channels_last_holds_through_training_and_checkpoints(tmp_path: Path) ->
     assert all(w.grad.is_contiguous(memory_format=torch.channels_last) for w in conv_weights(net))
 
     torch.save(net.state_dict(), tmp_path / "w.pt")
-    fresh = PPPNet(**TINY, channels_last=True)
+    fresh = tiny(channels_last=True)
     fresh.load_state_dict(torch.load(tmp_path / "w.pt", weights_only=True))
     assert all(w.is_contiguous(memory_format=torch.channels_last) for w in conv_weights(fresh))
-    nchw = PPPNet(**TINY)  # and a channels-last checkpoint loads into the NCHW model
+    nchw = tiny()  # and a channels-last checkpoint loads into the NCHW model
     nchw.load_state_dict(torch.load(tmp_path / "w.pt", weights_only=True))
     assert all(w.is_contiguous() for w in conv_weights(nchw))
 
@@ -108,7 +117,7 @@ def test_channels_last_computes_the_same_step() -> None:
     grads = []
     for channels_last in (False, True):
         torch.manual_seed(0)
-        net = PPPNet(**TINY, channels_last=channels_last).train()
+        net = tiny(channels_last=channels_last).train()
         loss_of(net, b).backward()
         grads.append(torch.cat([p.grad.flatten() for p in net.parameters()]))
     # the same math in another summation order: equal to float32 rounding
@@ -119,14 +128,14 @@ def test_channels_last_computes_the_same_step() -> None:
 def test_bf16_autocast_warns_where_bf16_is_emulated(monkeypatch: pytest.MonkeyPatch, native: bool) -> None:
     """The slowdown's cause: bfloat16 autocast on a CPU without bf16 instructions (oneDNN emulates it)."""
     monkeypatch.setattr(pppnet, "cpu_has_native_bf16", lambda: native)
-    net = PPPNet(**TINY).eval()
+    net = tiny().eval()
     b = batch(B=1)
     with warnings.catch_warnings(record=True) as caught, torch.no_grad(), torch.autocast("cpu", torch.bfloat16):
         warnings.simplefilter("always")
-        net(b["quad"], b["eta"], b["coords2d"], b["extents"], b["K_roi"])
+        net(b)
     emulated = [w for w in caught if "emulates bfloat16" in str(w.message)]
     assert len(emulated) == (0 if native else 1)
 
 
 def test_training_config_defaults_to_channels_last() -> None:
-    assert OmegaConf.load(CONF / "model/pppnet.yaml").channels_last is True
+    assert compose("train").model.channels_last is True

@@ -78,6 +78,6 @@ def test_a_branch_that_does_not_fit_is_refused_by_key() -> None:
     cfg = model_config("pppnet", ["model/size=tiny", "model.priors=null"])
     with pytest.raises(ValueError, match=r"branches\.polar\.fusion \(PolarFusion\) reads the priors"):
         instantiate_trusted(cfg)
-    cfg = model_config("pppnet", ["model/size=tiny", "+model.priors.per_channel=true"])
+    cfg = model_config("pppnet", ["model/size=tiny", "model.priors.per_channel=true"])
     with pytest.raises(ValueError, match=r"branches\.polar\.fusion\.polar_channels must be 3"):
         instantiate_trusted(cfg)

@@ -9,11 +9,11 @@ import pytest
 import torch
 from torch import nn
 
-from pppkit.config import plain
+from pppkit.apps.compose import compose, compose_model, model_config
 from pppkit.models import (
     INPUT_NAMES,
     PoseGraph,
-    PPPNet,
+    PoseModel,
     example_inputs,
     export_onnx,
     export_program,
@@ -30,17 +30,9 @@ from pppkit.polar import PolarPriors, view_directions
 GRAPH_ATOL = 1e-4
 
 
-def compose(config: str, overrides: list[str]):
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_module
-
-    with initialize_config_module("pppkit.conf", version_base="1.3"):
-        return hydra_compose(config, overrides=overrides)
-
-
-def tiny_net() -> PPPNet:
+def tiny_net() -> PoseModel:
     torch.manual_seed(0)
-    net = PPPNet(**plain(compose("train", ["model/size=tiny"]).model)).eval()
+    net = compose_model("pppnet", ["model/size=tiny"]).eval()
     # non-trivial batch-norm statistics, so that eval-mode folding is exercised
     for m in net.modules():
         if isinstance(m, nn.BatchNorm2d):
@@ -114,15 +106,21 @@ def test_torch_export_round_trip(tmp_path):
     assert next(p for p in net.parameters() if p.ndim == 4).is_contiguous(memory_format=torch.channels_last)
 
 
-def _small_net() -> PPPNet:
+SMALL = [
+    "model/size=tiny",
+    "model_size.decoder_width=16",
+    "model_size.in_size=32",
+    "model_size.out_size=8",
+    "model_size.pnp.hidden=16",
+    "model_size.pnp.fc_dims=[16]",
+    "model_size.pnp.num_groups=4",
+    "model.channels_last=false",
+]
+
+
+def _small_net() -> PoseModel:
     """A PPP-Net small enough to export in a second (ROI 32 -> 8)."""
-    return PPPNet(
-        encoder_depth=18,
-        decoder_width=16,
-        in_size=32,
-        out_size=8,
-        patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4),
-    )
+    return compose_model("pppnet", SMALL)
 
 
 def test_export_refuses_bad_examples():
@@ -136,7 +134,7 @@ def test_export_refuses_bad_examples():
         export_program(net, {**inputs, "eta": torch.tensor([1.5, 0.5])})
     with pytest.raises(ValueError, match="opset"):
         export_onnx(net, "unused.onnx", inputs, opset=17)
-    with pytest.raises(TypeError, match="PPPNet"):
+    with pytest.raises(TypeError, match="PoseModel"):
         PoseGraph(nn.Linear(2, 2))
     with pytest.raises(ValueError, match="eval mode"):
         max_abs_differences(net, [], inputs)  # net is in training mode
@@ -147,12 +145,29 @@ def test_pose_graph_matches_predictor_path():
     inputs = example_inputs(net, batch=2)
     with torch.no_grad():
         outs = dict(zip(output_names(net), PoseGraph(net)(*(inputs[k] for k in INPUT_NAMES))))
-        ref = net(inputs["quad"], inputs["eta"], inputs["coords2d"], inputs["extents"], inputs["K_roi"])
+        ref = net(inputs)  # the model reads its keys of the graph's inputs
         R, t = net.decode_pose(ref, inputs["K"], inputs["roi_center"], inputs["roi_size"])
     torch.testing.assert_close(outs["R"], R)
     torch.testing.assert_close(outs["t"], t)
     torch.testing.assert_close(outs["nocs"], ref.nocs)
     assert np.isfinite(outs["t"].numpy()).all()
+
+
+def test_outputs_follow_what_the_model_predicts():
+    pose = ("rot6d", "R_allo", "site", "R", "t")
+    with torch.device("meta"):
+        rgb = compose_model("rgb", SMALL)
+    assert output_names(rgb) == ("mask_logits", "nocs", *pose)
+    torch.manual_seed(0)
+    maps_only = compose_model("pppnet", [*SMALL, "model.pnp=null"]).eval()
+    assert output_names(maps_only) == ("mask_logits", "normals", "nocs")
+    inputs = example_inputs(maps_only, batch=2)
+    with torch.no_grad():
+        outs = PoseGraph(maps_only)(*(inputs[k] for k in INPUT_NAMES))
+        ref = maps_only(inputs)
+    assert len(outs) == 3
+    for got, want in zip(outs, (ref.mask_logits, ref.normals, ref.nocs)):
+        torch.testing.assert_close(got, want)
 
 
 def test_export_command_composes_and_refuses_unknown_formats(tmp_path):
@@ -172,7 +187,7 @@ def test_export_command_writes_a_program_that_matches(tmp_path, capsys):
 
     net = tiny_net()
     ckpt = tmp_path / "tiny.ckpt"
-    model_cfg = plain(compose("train", ["model/size=tiny"]).model)
+    model_cfg = model_config("pppnet", ["model/size=tiny"])
     torch.save(
         {"state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}, "hyper_parameters": {"model": model_cfg}},
         ckpt,

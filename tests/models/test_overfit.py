@@ -7,9 +7,9 @@ import math
 import pytest
 import torch
 
+from pppkit.apps.compose import compose_model
 from pppkit.geometry import egocentric_to_allocentric, site_encode
 from pppkit.losses import GeometryLoss, PoseLoss
-from pppkit.models import PPPNet
 from pppkit.polar import render_polarisation, view_directions
 
 S, s = 32, 8
@@ -90,22 +90,28 @@ def rotation_error_deg(R_pred: torch.Tensor, R_gt: torch.Tensor) -> torch.Tensor
     return torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
 
 
-def run_overfit(variant: str, steps: int, batches: int, B: int = 4, lr: float = 2e-3) -> dict[str, float]:
+def run_overfit(model: str, steps: int, batches: int, B: int = 4, lr: float = 2e-3) -> dict[str, float]:
     torch.manual_seed(0)
-    net = PPPNet(
-        variant,
-        encoder_depth=18,
-        decoder_width=32,
-        in_size=S,
-        out_size=s,
-        patch_pnp={"hidden": 64, "num_convs": 2, "fc_dims": (128, 64), "num_groups": 8},
+    net = compose_model(
+        model,
+        [
+            "model/size=tiny",
+            "model_size.decoder_width=32",
+            f"model_size.in_size={S}",
+            f"model_size.out_size={s}",
+            "model_size.pnp.hidden=64",
+            "++model.pnp.num_convs=2",
+            "model_size.pnp.fc_dims=[128,64]",
+            "model_size.pnp.num_groups=8",
+            "model.channels_last=false",
+        ],
     )
     data = [make_batch(B, seed) for seed in range(batches)]
     pose_loss, geo_loss = PoseLoss(), GeometryLoss(mask_kind="bce")
     opt = torch.optim.Adam(net.parameters(), lr=lr, fused=True)  # fused: the Adam step dominates at these sizes
 
     def step(batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        out = net(batch["quad"], batch["eta"], batch["coords2d"], batch["extents"], batch["K_roi"])
+        out = net(batch)
         lp, _ = pose_loss(out.R_allo, batch["R_allo"], out.site, batch["site"], batch["points"], batch["extents"])
         lg, _ = geo_loss(out.mask_logits, out.nocs, out.normals, batch["mask"], batch["nocs"], batch["normals"])
         return lp + lg, rotation_error_deg(out.R_allo, batch["R_allo"]).mean(), (out.site - batch["site"]).abs().mean()
@@ -128,7 +134,7 @@ def run_overfit(variant: str, steps: int, batches: int, B: int = 4, lr: float = 
 @pytest.mark.slow  # 140 steps of the full model: over 30 s on 2 cores
 def test_overfit_full_model():
     # one fixed batch of 4 ROIs; the tests below use two batches
-    r = run_overfit("full", steps=140, batches=1)
+    r = run_overfit("pppnet", steps=140, batches=1)
     assert math.isfinite(r["loss1"])
     assert r["loss1"] <= 0.1 * r["loss0"], r
     assert r["rot1"] < 0.5 * r["rot0"], r
@@ -137,8 +143,8 @@ def test_overfit_full_model():
 
 @pytest.mark.slow
 @pytest.mark.timeout(1200)  # 300 steps of each variant: minutes, above the 300 s default
-@pytest.mark.parametrize("variant", ["full", "rgb", "polar_rgb", "polar_rgb_normals"])
-def test_overfit_two_batches_every_variant(variant):
-    r = run_overfit(variant, steps=300, batches=2)
+@pytest.mark.parametrize("model", ["pppnet", "rgb", "polar_rgb", "polar_rgb_normals"])
+def test_overfit_two_batches_every_variant(model):
+    r = run_overfit(model, steps=300, batches=2)
     assert r["loss1"] <= 0.1 * r["loss0"], r
     assert r["rot1"] < 0.5 * r["rot0"], r

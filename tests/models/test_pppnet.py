@@ -1,26 +1,84 @@
-"""PPPNet: variants, parameter counts (derived independently), shapes, gradients, priors, pose decoding, infer()."""
+"""PPPNet: compositions, parameter counts (derived independently), shapes, gradients, priors, pose decoding, infer()."""
 
 from __future__ import annotations
 
 import math
+from functools import cache
+from typing import Any, NamedTuple
 
 import pytest
 import torch
 
+from pppkit.apps.compose import model_config
+from pppkit.config import instantiate_config
 from pppkit.geometry import egocentric_to_allocentric, matrix_to_rot6d, site_encode
-from pppkit.models import FUSIONS, VARIANTS, PPPNet, PPPNetOutput
+from pppkit.models import PoseOutput
 from pppkit.polar import PolarPriors, render_polarisation, view_directions
 
 PAPER = {"encoder_depth": 34, "decoder_width": 256, "in_size": 256, "out_size": 64}
 REDUCED = {"encoder_depth": 18, "decoder_width": 128, "in_size": 128, "out_size": 32}
+SIZES = {"paper": PAPER, "cpu": REDUCED}  # conf/model/size entry -> its figures
 # tiny sizes for fast forward tests: same structure, small maps and a small Patch-PnP
-TINY = {
-    "encoder_depth": 18,
-    "decoder_width": 16,
-    "in_size": 64,
-    "out_size": 16,
-    "patch_pnp": {"hidden": 16, "fc_dims": (32,), "num_groups": 4},
+TINY = (
+    "model/size=tiny",
+    "model_size.decoder_width=16",
+    "model_size.pnp.hidden=16",
+    "model_size.pnp.fc_dims=[32]",
+    "model_size.pnp.num_groups=4",
+    "model.channels_last=false",
+)
+
+
+class Spec(NamedTuple):
+    """What a composition holds, written out here independently of the yaml files."""
+
+    polarised: bool  #: reads the four polarised images + AOLP/DOLP (else their mean only)
+    priors: bool  #: the three physical prior normal maps feed an encoder
+    normals: bool  #: normals output head
+    joint: bool  #: every input stacked into one encoder (ConcatInputs) instead of one branch each
+
+
+# id -> (conf/model entry, overrides, spec): the paper's ablations, each also with one joint encoder
+COMPOSITIONS: dict[str, tuple[str, tuple[str, ...], Spec]] = {
+    "pppnet": ("pppnet", (), Spec(True, True, True, False)),
+    "concat": ("concat", (), Spec(True, True, True, True)),
+    "polar_rgb_normals": ("polar_rgb_normals", (), Spec(True, False, True, False)),
+    "polar_rgb_normals/concat": (
+        "concat",
+        ("model.branches.joint.fusion.normals=false",),
+        Spec(True, False, True, True),
+    ),
+    "polar_rgb": ("polar_rgb", (), Spec(True, False, False, False)),
+    "polar_rgb/concat": (
+        "concat",
+        ("model.branches.joint.fusion.normals=false", "model.heads.normals=false"),
+        Spec(True, False, False, True),
+    ),
+    "rgb": ("rgb", (), Spec(False, False, False, False)),
 }
+
+
+@cache
+def _config(model: str, overrides: tuple[str, ...]) -> dict[str, Any]:
+    return model_config(model, overrides)  # Hydra composes once per (model, overrides) in this module
+
+
+def build(model: str = "pppnet", *overrides: str, size: tuple[str, ...] = TINY):
+    """A fresh network (new weights from the current seed) of ``conf/model/<model>.yaml`` with overrides."""
+    return instantiate_config(_config(model, (*size, *overrides)))
+
+
+def composition(name: str, size: tuple[str, ...] = TINY):
+    model, overrides, _ = COMPOSITIONS[name]
+    return build(model, *overrides, size=size)
+
+
+def fields(out: PoseOutput) -> dict[str, torch.Tensor]:
+    """Every tensor of an output by name, the priors' included (None fields left out)."""
+    flat = {k: v for k, v in out._asdict().items() if k != "priors" and v is not None}
+    if out.priors is not None:
+        flat.update({f"priors.{k}": v for k, v in out.priors._asdict().items()})
+    return flat
 
 
 # ---- parameter counts, re-derived from the architecture (not read off the modules) ----
@@ -40,11 +98,11 @@ def cbr(cin, cout, k=3):
     return conv(cin, cout, k) + 2 * cout
 
 
-def expected_params(variant, fusion, encoder_depth, decoder_width, in_size, out_size, C=3, F=16):
-    spec, w = VARIANTS[variant], decoder_width
+def expected_params(spec, encoder_depth, decoder_width, in_size, out_size, C=3, F=16):
+    w = decoder_width
     if not spec.polarised:
         encoders, fusions, n_enc = resnet(encoder_depth, C), 0, 1
-    elif fusion == "concat":
+    elif spec.joint:
         encoders, fusions, n_enc = resnet(encoder_depth, 4 * C + 3 + (9 if spec.priors else 0)), 0, 1
     else:
         fusions = cbr(C, F) + cbr(2, F) + cbr(1, F) + cbr(6 * F, F, 1)
@@ -61,32 +119,33 @@ def expected_params(variant, fusion, encoder_depth, decoder_width, in_size, out_
     return fusions + encoders + decoder + heads + pnp
 
 
-@pytest.mark.parametrize("config", [PAPER, REDUCED], ids=["paper", "reduced"])
-@pytest.mark.parametrize("fusion", FUSIONS)
-@pytest.mark.parametrize("variant", list(VARIANTS))
-def test_parameter_counts(variant, fusion, config):
+@pytest.mark.parametrize("size", list(SIZES), ids=["paper", "reduced"])
+@pytest.mark.parametrize("name", list(COMPOSITIONS))
+def test_parameter_counts(name, size):
+    model, overrides, spec = COMPOSITIONS[name]
+    cfg = _config(model, (f"model/size={size}", *overrides))
     with torch.device("meta"):  # counts without allocating or initialising 60 M weights
-        net = PPPNet(variant, fusion, **config)
-    assert sum(p.numel() for p in net.parameters()) == expected_params(variant, fusion, **config)
+        net = instantiate_config(cfg)
+    assert sum(p.numel() for p in net.parameters()) == expected_params(spec, **SIZES[size])
 
 
 def test_documented_parameter_counts():
     # the figures docs/models.md quotes
     with torch.device("meta"):
         counts = {
-            name: sum(p.numel() for p in PPPNet(**cfg).parameters())
-            for name, cfg in (("paper", PAPER), ("reduced", REDUCED))
+            name: sum(p.numel() for p in build(size=(f"model/size={size}",)).parameters())
+            for name, size in (("paper", "paper"), ("reduced", "cpu"))
         }
     assert counts == {"paper": 59_581_920, "reduced": 28_205_408}
 
 
-def test_encoders_per_variant():
+def test_encoders_per_composition():
     with torch.device("meta"):
-        got = {(v, f): sorted(PPPNet(v, f, **REDUCED).encoders) for v in VARIANTS for f in FUSIONS}
-    assert got[("full", "dual")] == ["physical", "polar"]
-    assert got[("full", "concat")] == ["joint"]
-    assert got[("polar_rgb", "dual")] == got[("polar_rgb_normals", "dual")] == ["polar"]
-    assert got[("rgb", "dual")] == got[("rgb", "concat")] == ["rgb"]
+        got = {name: sorted(composition(name, ("model/size=cpu",)).encoders) for name in COMPOSITIONS}
+    assert got["pppnet"] == ["physical", "polar"]
+    assert got["concat"] == got["polar_rgb/concat"] == got["polar_rgb_normals/concat"] == ["joint"]
+    assert got["polar_rgb"] == got["polar_rgb_normals"] == ["polar"]
+    assert got["rgb"] == ["rgb"]
 
 
 # ---- forward shapes, gradients ----
@@ -96,20 +155,33 @@ def test_encoders_per_variant():
 def tiny_full():
     """One tiny full model in eval mode, shared by the tests that only read it."""
     torch.manual_seed(0)
-    return PPPNet(**TINY).eval()
+    return build().eval()
 
 
-def inputs(B=2, S=64, s=16, C=3, seed=0):
+@pytest.fixture(scope="module")
+def tiny_orthographic():
+    """The tiny full model with orthographic priors (zenith measured from the optical axis)."""
+    torch.manual_seed(0)
+    return build("pppnet", "++model.priors.projection=orthographic").eval()
+
+
+def roi_camera(B=2, S=64, f=80.0):
+    return torch.tensor([[f, 0.0, (S - 1) / 2], [0.0, f, (S - 1) / 2], [0.0, 0.0, 1.0]]).expand(B, 3, 3)
+
+
+def inputs(B=2, S=64, s=16, C=3, seed=0, coord_channels=2):
     g = torch.Generator().manual_seed(seed)
-    quad = torch.rand(B, 4, C, S, S, generator=g)
-    eta = torch.full((B,), 1.5)
-    coords = torch.rand(B, 2, s, s, generator=g)
-    extents = torch.full((B, 3), 0.1)
-    return quad, eta, coords, extents
+    return {
+        "quad": torch.rand(B, 4, C, S, S, generator=g),
+        "eta": torch.full((B,), 1.5),
+        "coords2d": torch.rand(B, coord_channels, s, s, generator=g),
+        "extents": torch.full((B, 3), 0.1),
+        "K_roi": roi_camera(B, S),
+    }
 
 
 def check_output(out, B, s, normals):
-    assert isinstance(out, PPPNetOutput)
+    assert isinstance(out, PoseOutput)
     assert out.mask_logits.shape == (B, 1, s, s)
     assert out.nocs.shape == (B, 3, s, s) and out.nocs.min() >= 0 and out.nocs.max() <= 1
     assert out.rot6d.shape == (B, 6) and out.R_allo.shape == (B, 3, 3) and out.site.shape == (B, 3)
@@ -122,13 +194,13 @@ def check_output(out, B, s, normals):
         assert out.normals is None
 
 
-@pytest.mark.parametrize("fusion", FUSIONS)
-@pytest.mark.parametrize("variant", list(VARIANTS))
-def test_forward_shapes_and_gradients_reach_every_parameter(variant, fusion):
+@pytest.mark.parametrize("name", list(COMPOSITIONS))
+def test_forward_shapes_and_gradients_reach_every_parameter(name):
     torch.manual_seed(0)
-    net = PPPNet(variant, fusion, **TINY)
-    out = net(*inputs())
-    check_output(out, 2, 16, VARIANTS[variant].normals)
+    net = composition(name)
+    assert net.predicts_normals == COMPOSITIONS[name][2].normals and net.predicts_pose
+    out = net(inputs())
+    check_output(out, 2, 16, COMPOSITIONS[name][2].normals)
     loss = out.mask_logits.mean() + out.nocs.mean() + out.rot6d.pow(2).mean() + out.site.mean()
     if out.normals is not None:
         loss = loss + out.normals[:, 2].mean()
@@ -137,60 +209,59 @@ def test_forward_shapes_and_gradients_reach_every_parameter(variant, fusion):
     assert dead == []
 
 
-@pytest.mark.parametrize("fusion", FUSIONS)
-def test_paper_width_and_depth_at_tiny_input(fusion):
-    net = PPPNet("full", fusion, encoder_depth=34, decoder_width=256, in_size=64, out_size=16).eval()
+@pytest.mark.parametrize("name", ["pppnet", "concat"])
+def test_paper_width_and_depth_at_tiny_input(name):
+    net = composition(name, ("model/size=paper", "model_size.in_size=64", "model_size.out_size=16")).eval()
     with torch.no_grad():
-        check_output(net(*inputs(B=1)), 1, 16, True)
+        check_output(net(inputs(B=1)), 1, 16, True)
 
 
 def test_reduced_config_at_its_size_and_mono_camera():
-    net = PPPNet(**REDUCED, image_channels=1).eval()
+    net = build("pppnet", "model.image_channels=1", size=("model/size=cpu",)).eval()
     with torch.no_grad():
-        check_output(net(*inputs(B=1, S=128, s=32, C=1)), 1, 32, True)
+        check_output(net(inputs(B=1, S=128, s=32, C=1)), 1, 32, True)
 
 
 def test_out_size_half_of_input_and_other_coord_channels():
-    net = PPPNet(**{**TINY, "out_size": 32}, coord_channels=3).eval()
-    quad, eta, _, extents = inputs()
+    net = build("pppnet", "model_size.out_size=32", "model.coord_channels=3").eval()
     with torch.no_grad():
-        check_output(net(quad, eta, torch.rand(2, 3, 32, 32), extents), 2, 32, True)
+        check_output(net(inputs(s=32, coord_channels=3)), 2, 32, True)
 
 
 def test_rgb_variant_sees_only_the_mean_image():
     torch.manual_seed(0)
-    net = PPPNet("rgb", **TINY).eval()
-    quad, eta, coords, extents = inputs()
+    net = composition("rgb").eval()
+    batch = inputs()
     # same mean image, different polarisation: identical outputs
     delta = torch.rand(2, 1, 3, 64, 64) * 0.1
-    swap = quad + torch.cat([delta, -delta, delta, -delta], 1)
+    swap = {**batch, "quad": batch["quad"] + torch.cat([delta, -delta, delta, -delta], 1)}
     with torch.no_grad():
-        a, b = net(quad, eta, coords, extents), net(swap, eta, coords, extents)
+        a, b = net(batch), net(swap)
     torch.testing.assert_close(a.nocs, b.nocs, atol=1e-5, rtol=1e-5)
-    polar = PPPNet("polar_rgb", **TINY).eval()
+    polar = composition("polar_rgb").eval()
     with torch.no_grad():
-        assert not torch.allclose(
-            polar(quad, eta, coords, extents).nocs, polar(swap, eta, coords, extents).nocs, atol=1e-4
-        )
+        assert not torch.allclose(polar(batch).nocs, polar(swap).nocs, atol=1e-4)
 
 
 def test_pnp_input_channels_follow_the_normals_head(tiny_full):
-    quad, eta, coords, _ = inputs()
-    for net, channels in ((PPPNet("polar_rgb", **TINY).eval(), 5), (tiny_full, 8)):
+    batch = inputs()
+    for net, channels in ((composition("polar_rgb").eval(), 5), (tiny_full, 8)):
         assert net.pnp.in_channels == channels
-        maps = net.decode(net.encode(quad, net.compute_priors(quad, eta)))
-        x = net.pnp_input(maps, coords)
+        with torch.no_grad():
+            maps = net.maps(batch)
+        x = net.pnp_input(maps, batch["coords2d"])
         torch.testing.assert_close(x[:, :3], maps.nocs)
-        torch.testing.assert_close(x[:, -2:], coords)
+        torch.testing.assert_close(x[:, -2:], batch["coords2d"])
 
 
 @pytest.mark.parametrize("mode", ["mul", "concat"])
 def test_pnp_input_mask_attention(mode):
     torch.manual_seed(0)
-    quad, eta, coords, extents = inputs()
-    net = PPPNet(mask_attention=mode, **TINY).eval()
+    batch = inputs()
+    coords = batch["coords2d"]
+    net = build("pppnet", f"model.mask_attention={mode}").eval()
     with torch.no_grad():
-        maps = net.decode(net.encode(quad, net.compute_priors(quad, eta)))
+        maps = net.maps(batch)
         x = net.pnp_input(maps, coords)
     probability = torch.sigmoid(maps.mask_logits)
     if mode == "mul":
@@ -203,23 +274,24 @@ def test_pnp_input_mask_attention(mode):
         torch.testing.assert_close(x[:, 6:7], probability)
     torch.testing.assert_close(x[:, -2:], coords)
     with torch.no_grad():
-        out = net(quad, eta, coords, extents)
-    assert out.R_allo.shape == (quad.shape[0], 3, 3)
+        out = net(batch)
+    assert out.R_allo.shape == (batch["quad"].shape[0], 3, 3)
 
 
 def test_pnp_grad_scales_only_the_pose_gradient_reaching_the_maps():
-    quad, eta, coords, extents = inputs()
+    batch = {k: v.double() for k, v in inputs().items()}
     grads, outs = {}, {}
     for factor in (1.0, 0.25, 0.0):
         torch.manual_seed(0)
-        net = PPPNet(pnp_grad=factor, **TINY).double()
-        out = net(quad.double(), eta.double(), coords.double(), extents.double())
+        net = build("pppnet", f"model.pnp_grad={factor}").double()
+        out = net(batch)
         (out.R_allo.sum() + out.site.square().sum()).backward()
-        outs[factor] = out
+        outs[factor] = fields(out)
         grads[factor] = {n: p.grad.clone() for n, p in net.named_parameters() if p.grad is not None}
     for factor in (0.25, 0.0):
-        for a, b in zip(outs[factor], outs[1.0]):
-            assert torch.equal(a, b)  # the forward pass is unchanged, bit for bit
+        assert outs[factor].keys() == outs[1.0].keys()
+        for name, a in outs[factor].items():
+            assert torch.equal(a, outs[1.0][name]), name  # the forward pass is unchanged, bit for bit
         for name, g in grads[1.0].items():
             expected = g if name.startswith("pnp.") else factor * g
             torch.testing.assert_close(grads[factor].get(name, torch.zeros_like(g)), expected, msg=name)
@@ -228,7 +300,7 @@ def test_pnp_grad_scales_only_the_pose_gradient_reaching_the_maps():
 
 def test_mask_attention_rejects_unknown_mode():
     with pytest.raises(ValueError, match="mask_attention"):
-        PPPNet(mask_attention="add", **TINY)
+        build("pppnet", "model.mask_attention=add")
 
 
 # ---- priors: perspective (K_roi) vs orthographic ----
@@ -260,14 +332,15 @@ def ambiguity_aware_error(pred, gt, rays):
     return torch.rad2deg(torch.acos(cos.clamp(-1, 1)))
 
 
-def test_perspective_priors_recover_sphere_normals_orthographic_do_not(tiny_full):
+def test_perspective_priors_recover_sphere_normals_orthographic_do_not(tiny_full, tiny_orthographic):
     K, quad, normals, hit, rays = sphere_scene()
-    net = tiny_full  # the priors have no weights: float64 input stays float64
+    # the priors have no weights: float64 input stays float64
     zenith = torch.rad2deg(torch.acos((-normals * rays).sum(1, keepdim=True)))
     valid = (hit & (zenith > 15) & (zenith < 70))[:, 0]
     assert valid.sum() > 300
-    persp = net.compute_priors(quad, torch.tensor([1.5], dtype=torch.float64), K)
-    ortho = net.compute_priors(quad, torch.tensor([1.5], dtype=torch.float64))
+    eta = torch.tensor([1.5], dtype=torch.float64)
+    persp = tiny_full.compute_priors(quad, eta, K)
+    ortho = tiny_orthographic.compute_priors(quad, eta, K)
     err_p = ambiguity_aware_error(persp.normals_diffuse, normals, rays)[valid]
     err_o = ambiguity_aware_error(ortho.normals_diffuse, normals, rays)[valid]
     assert err_p.median() < 0.1 and err_p.max() < 1.0
@@ -277,13 +350,14 @@ def test_perspective_priors_recover_sphere_normals_orthographic_do_not(tiny_full
     torch.testing.assert_close(persp.normals, ref.normals)
 
 
-def test_forward_uses_k_roi(tiny_full):
-    net = tiny_full
-    quad, eta, coords, extents = inputs()
-    K = torch.tensor([[40.0, 0, 31.5], [0, 40.0, 31.5], [0, 0, 1]]).expand(2, 3, 3)
+def test_forward_uses_k_roi(tiny_full, tiny_orthographic):
+    batch = inputs()
+    wide = {**batch, "K_roi": roi_camera(f=40.0)}
     with torch.no_grad():
-        a, b = net(quad, eta, coords, extents), net(quad, eta, coords, extents, K)
+        a, b = tiny_full(batch), tiny_full(wide)
+        c, d = tiny_orthographic(batch), tiny_orthographic(wide)
     assert not torch.allclose(a.nocs, b.nocs, atol=1e-4)
+    torch.testing.assert_close(c.nocs, d.nocs, atol=0, rtol=0)  # orthographic priors ignore the ROI camera
 
 
 # ---- pose decoding ----
@@ -301,12 +375,31 @@ def test_decode_pose_inverts_site_and_allocentric(tiny_full):
     roi_size = torch.tensor([120.0, 90.0, 150.0])
     R_allo = egocentric_to_allocentric(R, t)
     site = site_encode(t, K, roi_center, roi_size, net.out_size)
-    out = PPPNetOutput(
-        torch.zeros(B, 1, 16, 16), None, torch.zeros(B, 3, 16, 16), matrix_to_rot6d(R_allo), R_allo, site
+    out = PoseOutput(
+        mask_logits=torch.zeros(B, 1, 16, 16),
+        nocs=torch.zeros(B, 3, 16, 16),
+        rot6d=matrix_to_rot6d(R_allo),
+        R_allo=R_allo,
+        site=site,
     )
     R_dec, t_dec = net.decode_pose(out, K, roi_center, roi_size)
     torch.testing.assert_close(R_dec, R, atol=1e-5, rtol=0)
     torch.testing.assert_close(t_dec, t, atol=1e-5, rtol=0)
+
+
+def test_without_a_pnp_head_the_maps_come_alone_and_decode_pose_says_why():
+    torch.manual_seed(0)
+    net = build("pppnet", "model.pnp=null").eval()
+    assert net.pnp is None and not net.predicts_pose and net.predicts_normals
+    batch = inputs()
+    with torch.no_grad():
+        out = net(batch)
+        maps = net.maps(batch)
+    assert (out.rot6d, out.R_allo, out.site) == (None, None, None)
+    torch.testing.assert_close(out.nocs, maps.nocs)
+    K, centre, side = torch.eye(3).expand(2, 3, 3), torch.zeros(2, 2), torch.ones(2)
+    with pytest.raises(ValueError, match="no learned PnP head.*RANSAC-PnP"):
+        net.decode_pose(out, K, centre, side)
 
 
 # ---- bf16 + channels_last inference ----
@@ -314,21 +407,21 @@ def test_decode_pose_inverts_site_and_allocentric(tiny_full):
 
 def test_infer_matches_forward():
     torch.manual_seed(0)
-    net = PPPNet(**TINY).eval()
+    net = build().eval()
     x = inputs()
     with torch.no_grad():
-        ref = net(*x)
-    exact = net.infer(*x, bf16=False, channels_last=False)
-    for name, a, b in zip(ref._fields, ref, exact):
-        torch.testing.assert_close(a, b, msg=name)
-    fast = net.infer(*x, bf16=True)  # bf16 trunk, channels-last weights
+        ref = net(x)
+    exact = net.infer(x, bf16=False, channels_last=False)
+    for name, a in fields(ref).items():
+        torch.testing.assert_close(a, fields(exact)[name], msg=name)
+    fast = net.infer(x, bf16=True)  # bf16 trunk, channels-last weights
     assert net.encoders["polar"].conv1.weight.is_contiguous(memory_format=torch.channels_last)
-    assert all(t.dtype == torch.float32 for t in fast if t is not None)
+    assert all(t.dtype == torch.float32 for t in fields(fast).values())
     assert (fast.nocs - ref.nocs).abs().max() < 0.05
     assert (fast.normals - ref.normals).abs().max() < 0.1
     # channels-last weights change nothing in float32
     with torch.no_grad():
-        torch.testing.assert_close(net(*x).nocs, ref.nocs, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(net(x).nocs, ref.nocs, atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.parametrize("native", [False, True])
@@ -337,62 +430,81 @@ def test_infer_uses_bf16_by_default_only_where_native(monkeypatch, native):
 
     monkeypatch.setattr(pppnet_module, "cpu_has_native_bf16", lambda: native)
     torch.manual_seed(0)
-    net = PPPNet(**TINY).eval()
+    net = build().eval()
     x = inputs()
-    default = net.infer(*x)
-    explicit = net.infer(*x, bf16=native)
-    for name, a, b in zip(default._fields, default, explicit):
-        torch.testing.assert_close(a, b, msg=name)
+    default = net.infer(x)
+    explicit = net.infer(x, bf16=native)
+    for name, a in fields(default).items():
+        torch.testing.assert_close(a, fields(explicit)[name], msg=name)
     if not native:  # float32 trunk: forward's values
         with torch.no_grad():
-            torch.testing.assert_close(default.nocs, net(*x).nocs, atol=1e-5, rtol=1e-5)
+            torch.testing.assert_close(default.nocs, net(x).nocs, atol=1e-5, rtol=1e-5)
 
 
 def test_training_still_works_after_infer():
-    net = PPPNet(**TINY).eval()
+    net = build().eval()
     x = inputs()
-    net.infer(*x)
+    net.infer(x)
     net.train()
-    out = net(*x)
+    out = net(x)
     (out.nocs.mean() + out.site.mean()).backward()
     assert net.encoders["polar"].conv1.weight.grad is not None
 
 
 def test_infer_needs_eval_mode():
     with pytest.raises(RuntimeError, match="eval"):
-        PPPNet(**TINY).infer(*inputs())
+        build().infer(inputs())
 
 
 # ---- errors ----
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "match"),
+    ("overrides", "match"),
     [
-        ({"variant": "depth"}, "variant"),
-        ({"fusion": "late"}, "fusion"),
-        ({"patch_pnp": {"in_channels": 5}}, "in_channels"),
-        ({"out_size": 12}, "in_size"),
-        ({"pnp_grad": -0.5}, "pnp_grad"),
+        # a composition whose blocks do not fit together is refused, naming the block
+        (["model.priors=null"], r"branches\.polar\.fusion \(PolarFusion\) reads the priors"),
+        (["+model.branches.polar.depth=34"], r"branches\.polar must hold exactly 'fusion' and 'encoder'"),
+        (["model.branches.polar.fusion.polar_channels=3"], r"branches\.polar\.fusion\.polar_channels must be 1"),
+        (["model.branches.polar.fusion.image_channels=1"], r"branches\.polar\.fusion\.image_channels is 1"),
+        (["model.branches={polar: null, physical: null}"], "at least one branch"),
+        (["++model.pnp.in_channels=5"], r"pnp\.in_channels: set by PPPNet"),
+        (["++model.branches.physical.encoder.in_channels=9"], r"branches\.physical\.encoder\.in_channels: set by PPPNet"),
+        (["++model.decoder.in_size=32"], r"decoder\.in_size: set by PPPNet"),
+        (["model_size.out_size=12"], "in_size"),
+        (["model.pnp_grad=-0.5"], "pnp_grad"),
     ],
 )
-def test_bad_configuration(kwargs, match):
+def test_bad_configuration(overrides, match):
     with torch.device("meta"), pytest.raises(ValueError, match=match):
-        PPPNet(**{**TINY, **kwargs})
+        build("pppnet", *overrides)
+
+
+def test_a_fusion_block_instead_of_its_factory_is_refused():
+    cfg = _config("pppnet", TINY)
+    polar = cfg["branches"]["polar"]
+    bad = {
+        **cfg,
+        "branches": {**cfg["branches"], "polar": {**polar, "fusion": {**polar["fusion"], "_partial_": False}}},
+    }
+    with pytest.raises(TypeError, match=r"branches\.polar\.fusion must be a factory"):
+        instantiate_config(bad)
 
 
 @torch.no_grad()
 def test_bad_inputs(tiny_full):
     net = tiny_full
-    quad, eta, coords, extents = inputs()
+    batch = inputs()
     with pytest.raises(ValueError, match="quad"):
-        net(quad[:, :, :, :32, :32], eta, coords, extents)
+        net({**batch, "quad": batch["quad"][:, :, :, :32, :32]})
     with pytest.raises(ValueError, match="eta"):
-        net(quad, eta[:1], coords, extents)
+        net({**batch, "eta": batch["eta"][:1]})
     with pytest.raises(ValueError, match="coords2d"):
-        net(quad, eta, coords[:, :1], extents)
+        net({**batch, "coords2d": batch["coords2d"][:, :1]})
     with pytest.raises(ValueError, match="extents"):
-        net(quad, eta, coords, extents[:, :2])
+        net({**batch, "extents": batch["extents"][:, :2]})
     with pytest.raises(ValueError, match="K_roi"):
-        net(quad, eta, coords, extents, torch.eye(3))
-    assert math.isfinite(float(net(quad, 1.5, coords, extents).site.sum()))  # a float eta is fine
+        net({**batch, "K_roi": torch.eye(3)})
+    with pytest.raises(ValueError, match=r"missing \['K_roi'\]"):
+        net({k: v for k, v in batch.items() if k != "K_roi"})
+    assert math.isfinite(float(net({**batch, "eta": 1.5}).site.sum()))  # a float eta is fine

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import importlib.util
+from functools import cache
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
 
+from pppkit.apps.compose import model_config
+from pppkit.config import instantiate_config
 from pppkit.models import PPPNet, ResNetEncoder, adapt_input_conv, load_pretrained_encoder, read_encoder_weights
 
 _spec = importlib.util.spec_from_file_location("_encoder_tests", Path(__file__).with_name("test_encoder.py"))
@@ -15,9 +19,26 @@ _encoder_tests = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_encoder_tests)
 fake_checkpoint = _encoder_tests.fake_checkpoint  # torchvision's key list and shapes, distinct values
 
-TINY = dict(
-    encoder_depth=18, decoder_width=16, in_size=32, out_size=8, patch_pnp=dict(hidden=16, fc_dims=(16,), num_groups=4)
+TINY = (
+    "model/size=tiny",
+    "model_size.decoder_width=16",
+    "model_size.in_size=32",
+    "model_size.out_size=8",
+    "model_size.pnp.hidden=16",
+    "model_size.pnp.fc_dims=[16]",
+    "model_size.pnp.num_groups=4",
 )
+
+
+@cache
+def tiny_config(model: str = "pppnet") -> dict[str, Any]:
+    return model_config(model, TINY)  # Hydra composes once per model for the module
+
+
+def tiny(model: str = "pppnet", encoder_weights: str | Path | None = None) -> PPPNet:
+    return instantiate_config(
+        {**tiny_config(model), "encoder_weights": None if encoder_weights is None else str(encoder_weights)}
+    )
 
 
 def pppkit_resnet_as_torchvision(depth: int, seed: int) -> dict[str, torch.Tensor]:
@@ -29,13 +50,13 @@ def pppkit_resnet_as_torchvision(depth: int, seed: int) -> dict[str, torch.Tenso
     return state
 
 
-@pytest.mark.parametrize("variant", ["full", "rgb"])
-def test_weights_land_in_every_encoder(variant, tmp_path):
+@pytest.mark.parametrize("model", ["pppnet", "rgb"])
+def test_weights_land_in_every_encoder(model, tmp_path):
     pretrained = pppkit_resnet_as_torchvision(18, seed=1)
     path = tmp_path / "resnet18.pth"
     torch.save(pretrained, path)
-    net = PPPNet(variant=variant, **TINY, encoder_weights=path)
-    assert len(net.encoders) == (2 if variant == "full" else 1)
+    net = tiny(model, encoder_weights=path)
+    assert len(net.encoders) == (2 if model == "pppnet" else 1)
     for encoder in net.encoders.values():
         state = encoder.state_dict()
         for key, value in pretrained.items():
@@ -47,7 +68,7 @@ def test_weights_land_in_every_encoder(variant, tmp_path):
             want = adapt_input_conv({"conv1.weight": want}, encoder.in_channels)["conv1.weight"]
         assert torch.equal(state["conv1.weight"], want)
     # without the file the encoders are randomly initialised (the test above can fail)
-    fresh = PPPNet(variant=variant, **TINY)
+    fresh = tiny(model)
     assert not torch.equal(
         fresh.encoders[next(iter(fresh.encoders))].layer1[0].conv1.weight, pretrained["layer1.0.conv1.weight"]
     )
@@ -79,7 +100,7 @@ def test_mismatches_are_named(tmp_path):
     with pytest.raises(ValueError, match="shapes differ.*layer1.0.conv1.weight"):
         load_pretrained_encoder(ResNetEncoder(18, 3), bad)
     with pytest.raises(FileNotFoundError, match="encoder_weights"):
-        PPPNet(**TINY, encoder_weights=tmp_path / "absent.pth")
+        tiny(encoder_weights=tmp_path / "absent.pth")
     torch.save({"state_dict": fake_checkpoint(18), "epoch": 3}, tmp_path / "wrapped.ckpt")
     with pytest.raises(ValueError, match="does not hold a state_dict"):
         read_encoder_weights(tmp_path / "wrapped.ckpt")
@@ -90,10 +111,10 @@ def test_checkpoint_rebuild_does_not_need_the_pretrained_file(tmp_path):
 
     path = tmp_path / "resnet18.pth"
     torch.save(pppkit_resnet_as_torchvision(18, seed=2), path)
-    net = PPPNet(**TINY, encoder_weights=path)
+    net = tiny(encoder_weights=path)
     ckpt = {
         "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
-        "hyper_parameters": {"model": {**TINY, "encoder_weights": str(path)}},
+        "hyper_parameters": {"model": {**tiny_config(), "encoder_weights": str(path)}},
     }
     path.unlink()  # another machine: the file is gone, the checkpoint has the weights
     rebuilt = net_from_checkpoint(ckpt)

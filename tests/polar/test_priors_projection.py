@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from pppkit.models import PPPNet
+from pppkit.apps.compose import compose_model
 from pppkit.polar import PolarPriors, render_polarisation, rotate_from_optical_axis, sphere_normals, view_directions
 
 SIZE = 48
@@ -69,6 +69,8 @@ def test_default_is_perspective_and_unchanged():
 def test_bad_projection_and_the_model_switch():
     with pytest.raises(ValueError, match="projection"):
         PolarPriors(projection="weak-perspective")
-    net = PPPNet(encoder_depth=18, decoder_width=32, in_size=64, out_size=16, priors={"projection": "orthographic"})
+    with torch.device("meta"):  # the priors layer only: no weights to initialise
+        net = compose_model("pppnet", ["model/size=tiny", "++model.priors.projection=orthographic"])
+        default = compose_model("pppnet", ["model/size=tiny"])
     assert net.priors.projection == "orthographic"
-    assert PPPNet(encoder_depth=18, decoder_width=32, in_size=64, out_size=16).priors.projection == "perspective"
+    assert default.priors.projection == "perspective"

@@ -113,14 +113,16 @@ def _run_config(study_name: str, run_name: str, experiment: str, *command_line: 
         return compose("train", train_overrides(find_run(study, run_name), study, experiment, list(command_line)))
 
 
+def _encoders(cfg) -> list[str]:
+    """The branches (one encoder each) a composed model config keeps, in order."""
+    return [name for name, branch in cfg.model.branches.items() if branch is not None]
+
+
 def test_cpu_and_paper_recipes_compose_what_they_say():
     cpu = _run_config("core", "fork-rgb-s1", "demo")
-    assert (cpu.model.variant, cpu.model.in_size, cpu.model.encoder_depth, cpu.model.encoder_width) == (
-        "rgb",
-        64,
-        18,
-        32,
-    )
+    assert (_encoders(cpu), cpu.model.priors, cpu.model.heads.normals) == (["rgb"], None, False)
+    assert (cpu.model.in_size, cpu.model_size.encoder_depth, cpu.model_size.encoder_width) == (64, 18, 32)
+    assert cpu.model.branches.rgb.encoder.width == 32  # the size reaches the encoder block
     assert (cpu.trainer.max_steps, cpu.data.batch_size, cpu.seed, list(cpu.data.objects)) == (1500, 16, 1, ["fork"])
     assert (cpu.data.render.train_fraction, cpu.data.name, cpu.optim._target_, cpu.teacher.steps) == (
         0.1,
@@ -129,12 +131,8 @@ def test_cpu_and_paper_recipes_compose_what_they_say():
         300,
     )
     paper = _run_config("core", "fork-full-s0", "paper")
-    assert (paper.model.variant, paper.model.in_size, paper.model.encoder_depth, paper.trainer.accelerator) == (
-        "full",
-        256,
-        34,
-        "gpu",
-    )
+    assert (_encoders(paper), paper.model.heads.normals) == (["polar", "physical"], True)
+    assert (paper.model.in_size, paper.model_size.encoder_depth, paper.trainer.accelerator) == (256, 34, "gpu")
     assert (paper.trainer.max_epochs, paper.optim._target_, paper.data.name, paper.data.render.train_fraction) == (
         200,
         "torch.optim.Adam",
@@ -150,8 +148,8 @@ def test_cpu_and_paper_recipes_compose_what_they_say():
         and ortho.data == _run_config("core", "bottle-full-s0", "demo").data
     )
     eta = _run_config("extended", "fork-eta15-s0", "demo")
-    assert eta.data.etas == 1.5 and eta.model.variant == "full"
-    assert _run_config("extended", "fork-concat-s0", "demo").model.fusion == "concat"
+    assert eta.data.etas == 1.5 and _encoders(eta) == ["polar", "physical"] and eta.model.heads.normals
+    assert _encoders(_run_config("extended", "fork-concat-s0", "demo")) == ["joint"]
 
 
 def test_ddp_that_would_rerun_the_command_is_refused():

@@ -16,9 +16,10 @@ in_size: ${model_size.in_size}      # ROI side S
 out_size: ${model_size.out_size}    # side s of the dense maps and of Patch-PnP's input
 image_channels: 3                   # 3 RGB, 1 mono
 coord_channels: 2                   # 2D coordinate map channels fed to Patch-PnP
-priors:                             # pppkit.polar.PolarPriors: {angles: [...]} for a mirrored sensor,
-  _target_: pppkit.polar.PolarPriors  # {projection: orthographic}; per_channel: true needs the polar
-                                    # fusion's polar_channels = image_channels
+priors:                             # pppkit.polar.PolarPriors (+model.priors.angles=[...] for a mirrored sensor)
+  _target_: pppkit.polar.PolarPriors
+  projection: perspective           # perspective (each pixel's ray) | orthographic (the optical axis)
+  per_channel: false                # AOLP/DOLP per colour channel: needs the polar fusion's polar_channels = image_channels
 branches:                           # name -> input block + encoder, in the decoder's order; null drops one
   polar:
     fusion: {_target_: pppkit.models.PolarFusion, _partial_: true, image_channels: "${model.image_channels}", polar_channels: 1,
