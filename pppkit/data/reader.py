@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from pppkit.sim import OBJECT_MATERIALS, Material, ObjectModel, object_from_mesh
+from pppkit.sim import OBJECT_MATERIALS, PRIOR_INTERFACES, Material, ObjectModel, object_from_mesh
 
 from .layout import (
     ANGLE_SUFFIXES,
@@ -60,7 +60,8 @@ def load_object_meta(
 ) -> ObjectMeta:
     """An object's :class:`ObjectMeta` from its ``models_info`` entry and mesh ``models_root/obj_{id:06d}.*``.
 
-    The refractive index comes from ``etas`` (by name), else ``info["eta"]``, else the zoo's.
+    The refractive index comes from ``etas`` (by name), else ``info["eta"]``, else the zoo's; the
+    priors' interface count from ``info["interfaces"]``, else the zoo's, else 1.
     """
     mesh_path = next(
         (
@@ -101,6 +102,7 @@ def load_object_meta(
         info["diameter"],
         info,
         sym_max_step,
+        int(info.get("interfaces", PRIOR_INTERFACES.get(name, 1))),
     )
 
 

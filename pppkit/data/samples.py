@@ -40,6 +40,7 @@ __all__ = [
 SAMPLE_KEYS = (
     "quad",
     "eta",
+    "interfaces",
     "K",
     "K_roi",
     "roi_center",
@@ -65,13 +66,15 @@ SAMPLE_KEYS = (
 
 
 class ObjectMeta:
-    """Per-object tensors a sample needs (points, extents, diameter, padded symmetries, eta).
+    """Per-object tensors a sample needs (points, extents, diameter, padded symmetries, eta, interfaces).
 
     Args:
         obj_id: BOP id; name: object name; eta: priors' refractive index.
         points: ``(P, 3)`` model points (metres); extents: ``(3,)``; diameter: metres.
         info: ``models_info`` entry in metres (``unit: "m"``) for the symmetries.
         sym_max_step: BOP discretisation step of continuous symmetries.
+        interfaces: surfaces the light seen through the object crosses, for the priors' diffuse
+            branch (1 = opaque, the diffuse model; 4 = a thin-walled glass vessel).
     """
 
     def __init__(
@@ -84,8 +87,12 @@ class ObjectMeta:
         diameter: float,
         info: Mapping[str, Any],
         sym_max_step: float = 0.01,
+        interfaces: int = 1,
     ) -> None:
         self.obj_id, self.name, self.eta = int(obj_id), name, float(eta)
+        if isinstance(interfaces, bool) or int(interfaces) != interfaces or interfaces < 1:
+            raise ValueError(f"interfaces must be an int >= 1 (1 = opaque, 4 = thin-walled glass), got {interfaces!r}")
+        self.interfaces = int(interfaces)
         self.points = torch.as_tensor(np.asarray(points), dtype=torch.float32)
         self.extents = torch.as_tensor(np.asarray(extents), dtype=torch.float32)
         self.diameter = float(diameter)
@@ -106,6 +113,7 @@ class ObjectMeta:
             obj.diameter,
             obj.info,
             sym_max_step,
+            obj.interfaces,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -120,6 +128,7 @@ class ObjectMeta:
             "obj_id": int(self.obj_id),
             "name": str(self.name),
             "eta": float(self.eta),
+            "interfaces": int(self.interfaces),
             "extents": [float(v) for v in self.extents.tolist()],
             "diameter": float(self.diameter),
             "symmetric": bool(self.symmetric),
@@ -274,6 +283,7 @@ def make_sample(
     return {
         "quad": quad_roi.contiguous(),
         "eta": torch.tensor(meta.eta, dtype=torch.float32),
+        "interfaces": torch.tensor(meta.interfaces, dtype=torch.int64),
         "K": Kf[0],
         "K_roi": roi_intrinsics(Kf, center, size, in_size)[0],
         "roi_center": center[0],

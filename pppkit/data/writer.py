@@ -209,6 +209,7 @@ def _write_models(root: Path, objects: list[ObjectModel]) -> None:
             **obj.info,
             "name": obj.name,
             "eta": obj.eta,
+            "interfaces": obj.interfaces,
             "material": material,
         }
     tmp = models / ".models_info.json.tmp"
@@ -346,7 +347,9 @@ def write_dataset(
     camera = Camera.from_any(camera)
     config = SceneConfig.from_any(config)
     objs = resolve_objects(objects)
-    _claim_root(root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite)
+    _claim_root(
+        root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite
+    )
     _write_models(root, objs)
     todo, skipped = [], 0
     for k, obj in enumerate(objs):

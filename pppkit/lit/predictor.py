@@ -192,6 +192,7 @@ class Predictor:
                 N, 4, C, self.in_size, self.in_size
             ),
             "eta": torch.tensor([float(self.objects[i]["eta"]) for i in ids]),
+            "interfaces": torch.tensor([int(self.objects[i].get("interfaces", 1)) for i in ids]),
             "extents": torch.tensor([list(map(float, self.objects[i]["extents"])) for i in ids]),
             "K": K_t,
             "K_roi": roi_intrinsics(K_t, center, size, self.in_size),

@@ -11,6 +11,7 @@ from .fresnel import (
     dolp_transmitted,
     zenith_from_dolp_diffuse,
     zenith_from_dolp_specular,
+    zenith_from_dolp_transmitted,
 )
 from .mosaic import ALIGNS, PATTERNS, demosaic, mosaic, sensor_counts
 from .normals import (
@@ -69,4 +70,5 @@ __all__ = [
     "view_directions",
     "zenith_from_dolp_diffuse",
     "zenith_from_dolp_specular",
+    "zenith_from_dolp_transmitted",
 ]

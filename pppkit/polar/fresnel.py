@@ -30,6 +30,7 @@ __all__ = [
     "dolp_transmitted",
     "zenith_from_dolp_diffuse",
     "zenith_from_dolp_specular",
+    "zenith_from_dolp_transmitted",
 ]
 
 
@@ -224,6 +225,51 @@ def zenith_from_dolp_diffuse(rho: Tensor, eta: float | Tensor) -> Tensor:
     """
     _check_float(rho, "rho")
     s, c = _diffuse_sincos(rho, as_eta(eta, rho))
+    return torch.atan2(s, c)
+
+
+def _diffuse_equivalent_dolp(rho: Tensor, eta: float | Tensor, interfaces: int | Tensor) -> Tensor:
+    """The single-interface DOLP ``ρ_d = tanh(atanh(ρ) / k)`` that ``k`` transmissions turn into ``ρ``.
+
+    ``rho`` is clipped to [0, ρ_k(90°)] first (the largest DOLP of ``k`` interfaces, kept below 1 by
+    one ulp so that atanh and its gradient stay finite). Where ``k = 1`` ``rho`` passes unchanged,
+    so the diffuse model's values are reproduced bit for bit. ``eta`` is already broadcast; a tensor
+    ``interfaces`` (floating, broadcastable to ``rho``) selects k per element.
+    """
+    if not isinstance(interfaces, Tensor) and interfaces == 1:
+        return rho
+    rho_max = torch.tanh(interfaces * torch.atanh(torch.as_tensor(dolp_diffuse_max(eta), dtype=rho.dtype)))
+    rho_max = rho_max.clamp(max=1.0 - torch.finfo(rho.dtype).eps)  # k atanh(ρ_d max) can round to 1 for large k
+    equivalent = torch.tanh(torch.atanh(torch.minimum(rho.clamp(min=0.0), rho_max)) / interfaces)
+    if not isinstance(interfaces, Tensor):
+        return equivalent
+    return torch.where(interfaces == 1, rho, equivalent)
+
+
+def zenith_from_dolp_transmitted(rho: Tensor, eta: float | Tensor, interfaces: int = 2) -> Tensor:
+    """Front zenith of a transparent body from the DOLP of light through ``interfaces`` surfaces.
+
+    The inverse of dolp_transmitted in closed form: ``atanh ρ = k atanh ρ_d`` gives the
+    single-interface DOLP ``ρ_d = tanh(atanh(ρ) / k)``, then the diffuse inverse. ``rho`` is clipped
+    to [0, dolp_transmitted(π/2, η, k)] (θ stays in [0, π/2], finite at ρ → 1); NaN propagates.
+    ``interfaces=1`` is zenith_from_dolp_diffuse.
+
+    Args:
+        rho: (B, ...) DOLP.
+        eta: refractive index > 1: float, (B,) or a tensor broadcastable to ``rho``.
+        interfaces: number of surfaces the light crosses (>= 1; 4 for a thin-walled vessel).
+
+    Returns:
+        (B, ...) zenith θ in [0, π/2].
+
+    Example:
+        >>> th = torch.tensor([0.3, 1.2], dtype=torch.float64)
+        >>> torch.allclose(zenith_from_dolp_transmitted(dolp_transmitted(th, 1.52, 4), 1.52, 4), th)
+        True
+    """
+    _check_float(rho, "rho")
+    eta = as_eta(eta, rho)
+    s, c = _diffuse_sincos(_diffuse_equivalent_dolp(rho, eta, _check_interfaces(interfaces)), eta)
     return torch.atan2(s, c)
 
 

@@ -127,9 +127,14 @@ def _normals_from_angles(
     dolp: Tensor,
     eta: float | Tensor,
     view_dirs: Tensor | None,
+    diffuse_dolp: Tensor | None = None,
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """The three normal maps from cos/sin of the AOLP and the DOLP, all (B, H, W)."""
-    sd, cd = _diffuse_sincos(dolp, eta)
+    """The three normal maps from cos/sin of the AOLP and the DOLP, all (B, H, W).
+
+    ``diffuse_dolp``: the single-interface DOLP the diffuse branch inverts, when it is not ``dolp``
+    (light through several interfaces, see fresnel._diffuse_equivalent_dolp).
+    """
+    sd, cd = _diffuse_sincos(dolp if diffuse_dolp is None else diffuse_dolp, eta)
     (s1, c1), (s2, c2) = _specular_sincos(dolp, eta)
     n_d = torch.stack([cos_a * sd, sin_a * sd, -cd], dim=1)
     # specular azimuth is AOLP + π/2: (cos, sin) -> (−sin, cos)

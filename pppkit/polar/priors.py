@@ -15,6 +15,7 @@ from torch import Tensor, nn
 from pppkit._checks import check_floating, check_shape
 
 from ._math import as_eta
+from .fresnel import _check_interfaces, _diffuse_equivalent_dolp
 from .normals import _check_dirs, _normals_from_angles
 from .stokes import (
     DEFAULT_ANGLES,
@@ -75,6 +76,13 @@ class PolarPriors(nn.Module):
     optical axis onto the ray) and from the optical axis without them; ``"orthographic"`` from the
     optical axis for every pixel, the classical assumption of shape from polarisation, whatever
     ``view_dirs`` are passed (so a model that always passes its rays switches by this argument).
+
+    Transparent bodies: light seen through glass crossed ``k`` surfaces (2 for a solid body of
+    revolution, 4 for a thin-walled vessel such as a bottle), each polarising it like one diffuse
+    exit, so its DOLP is dolp_transmitted, far above the diffuse curve. ``interfaces`` (per sample)
+    makes the diffuse branch invert that model instead (``ρ_d = tanh(atanh(ρ) / k)``, then the
+    diffuse inverse); ``k = 1`` is the diffuse model itself, bit for bit. The specular branches and
+    the returned DOLP do not change.
 
     Args:
         per_channel: return AOLP and DOLP per colour channel.
@@ -147,6 +155,7 @@ class PolarPriors(nn.Module):
         quad: Tensor,
         eta: float | Tensor,
         view_dirs: Tensor | None = None,
+        interfaces: int | Tensor | None = None,
     ) -> PolarPriorsResult:
         """Compute the priors.
 
@@ -156,6 +165,9 @@ class PolarPriors(nn.Module):
             eta: refractive index > 1: float or (B,).
             view_dirs: (B, 3, H, W) unit viewing rays (view_directions of the image's or ROI's
                 intrinsics); None = orthographic. Checked, then not used, with ``projection="orthographic"``.
+            interfaces: surfaces the light crossed, per sample, for the diffuse branch: an int >= 1
+                or an integer (B,) tensor (the sample key ``interfaces``); None or 1 = the diffuse
+                (single-interface) model, 4 = seen through a thin-walled glass vessel.
 
         Returns:
             PolarPriorsResult.
@@ -175,12 +187,13 @@ class PolarPriors(nn.Module):
             if self.projection == "orthographic":
                 view_dirs = None
         eta = as_eta(eta, quad[:, 0, 0])
+        interfaces = _as_interfaces(interfaces, b, quad)
         weights = self._weights(c, quad)
         pinv = None if _is_default(self.angles) else _design(self.angles)[1].to(device=quad.device, dtype=quad.dtype)
         needs_grad = torch.is_grad_enabled() and any(
             isinstance(x, Tensor) and x.requires_grad for x in (quad, eta, view_dirs)
         )
-        args = (quad, weights, pinv, eta, view_dirs, self.per_channel)
+        args = (quad, weights, pinv, eta, view_dirs, self.per_channel, interfaces)
         kernel = self._select_kernel(quad, needs_grad)
         if kernel is _priors_kernel:
             return PolarPriorsResult(*kernel(*args))
@@ -237,6 +250,27 @@ def _compiled_kernel() -> Callable[..., tuple[Tensor, ...]]:
     return torch.compile(_priors_kernel, options={"realize_reads_threshold": 100, "realize_acc_reads_threshold": 100})
 
 
+def _as_interfaces(interfaces: int | Tensor | None, batch: int, like: Tensor) -> float | Tensor | None:
+    """Checked interface counts: None for the diffuse model everywhere, else a float or a (B, 1, 1) tensor of ``like``'s dtype."""
+    if interfaces is None:
+        return None
+    if not isinstance(interfaces, Tensor):
+        k = _check_interfaces(interfaces)
+        return None if k == 1 else float(k)
+    if interfaces.is_floating_point() or interfaces.is_complex() or interfaces.dtype == torch.bool:
+        raise TypeError(f"interfaces must be an integer tensor (the number of surfaces), got {interfaces.dtype}")
+    if interfaces.shape != (batch,):
+        raise ValueError(
+            f"interfaces must be an int or a ({batch},) tensor, one count per sample, got {tuple(interfaces.shape)}"
+        )
+    # a value check reads the data: torch.export cannot trace it (callers validate before exporting)
+    if not torch.compiler.is_exporting() and not bool((interfaces >= 1).all()):
+        raise ValueError(
+            f"interfaces must be >= 1 (1 = diffuse, 4 = thin-walled glass), got min {int(interfaces.min())}"
+        )
+    return interfaces.to(device=like.device, dtype=like.dtype).view(batch, 1, 1)
+
+
 def _compile_enabled() -> bool:
     return os.environ.get("PPPKIT_COMPILE", "1") not in ("0", "false", "False")
 
@@ -248,6 +282,7 @@ def _priors_kernel(
     eta: float | Tensor,
     view_dirs: Tensor | None,
     per_channel: bool,
+    interfaces: float | Tensor | None = None,
 ) -> tuple[Tensor, ...]:
     """Pure tensor math of PolarPriors (one fused loop under torch.compile)."""
 
@@ -292,7 +327,8 @@ def _priors_kernel(
             intensity = torch.einsum("n,bn...->b...", 0.5 * pinv[0], quad)
         lum = to_stokes(weighted(quad))  # luminance first: one Stokes vector per pixel
     phi, rho = aolp(lum), dolp(lum)
-    n_d, n_s1, n_s2 = _normals_from_angles(torch.cos(phi), torch.sin(phi), rho, eta, view_dirs)
+    rho_d = None if interfaces is None else _diffuse_equivalent_dolp(rho, eta, interfaces)
+    n_d, n_s1, n_s2 = _normals_from_angles(torch.cos(phi), torch.sin(phi), rho, eta, view_dirs, rho_d)
     if not per_channel:
         aolp_out, dolp_out = phi.unsqueeze(1), rho.unsqueeze(1)
     return intensity, aolp_out, dolp_out, n_d, n_s1, n_s2

@@ -22,13 +22,22 @@ from .render import RENDERER_VERSION, Frame, render_frame, render_scene
 from .scene import SCENE_ETA, Scene, SceneConfig, Surface, sample_scene, upright_rotation
 from .sensor import auto_exposure_gain, expose, mosaic_raw
 from .shading import ShadedImage, SurfacePoints, fresnel_reflectance, fresnel_rs_rp, shade_image, shade_surface
-from .zoo import OBJECT_MATERIALS, OBJECT_NAMES, ObjectModel, get_object, object_from_mesh, resolve_objects
+from .zoo import (
+    OBJECT_MATERIALS,
+    OBJECT_NAMES,
+    PRIOR_INTERFACES,
+    ObjectModel,
+    get_object,
+    object_from_mesh,
+    resolve_objects,
+)
 
 __all__ = [
     "DEFAULT_CAMERA",
     "MATERIAL_KINDS",
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
+    "PRIOR_INTERFACES",
     "RENDERER_VERSION",
     "SCENE_ETA",
     "Body",

@@ -27,6 +27,7 @@ from .raycast import MeshIntersector
 __all__ = [
     "OBJECT_MATERIALS",
     "OBJECT_NAMES",
+    "PRIOR_INTERFACES",
     "ObjectModel",
     "get_object",
     "object_from_mesh",
@@ -70,6 +71,11 @@ OBJECT_MATERIALS: dict[str, Material] = {
     "bottle": Material("transparent", eta=1.52, albedo=(0.93, 0.97, 0.94), roughness=0.0),
 }
 
+# Surfaces the light seen through a transparent object crosses, for the priors' diffuse model
+# (dolp_transmitted): the bottle is thin-walled glass, entered and left through two walls. The
+# count is a fact of the shape (a solid glass body has 2), not of the material; 1 elsewhere.
+PRIOR_INTERFACES: dict[str, int] = {"bottle": 4}
+
 _SYM_AXIS_Z = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
 
 
@@ -83,6 +89,8 @@ class ObjectModel:
         mesh: trimesh mesh in metres, centred on its tight bounding box.
         material: renderer material.
         eta: refractive index for the priors (``material.eta``).
+        interfaces: surfaces the light seen through the object crosses, for the priors' diffuse
+            branch (1 = opaque: the single-interface diffuse model; 4 = a thin-walled glass vessel).
         info: ``models_info`` entry in metres (``unit: "m"``; BOP keys + symmetries).
         extents: ``(3,)`` tight box size in metres.
         diameter: largest distance between two vertices, metres.
@@ -100,6 +108,7 @@ class ObjectModel:
     diameter: float
     symmetric: bool
     points: np.ndarray
+    interfaces: int = 1
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -332,7 +341,10 @@ def _make_model(
     seed: int,
     symmetries_continuous: list | None = None,
     symmetries_discrete: list | None = None,
+    interfaces: int = 1,
 ) -> ObjectModel:
+    if isinstance(interfaces, bool) or not isinstance(interfaces, int) or interfaces < 1:
+        raise ValueError(f"interfaces must be an int >= 1 (1 = opaque, 4 = thin-walled glass), got {interfaces!r}")
     mesh = mesh.copy()
     mesh.apply_translation(-mesh.bounds.mean(axis=0))
     info = _models_info(mesh, symmetries_continuous, symmetries_discrete)
@@ -347,6 +359,7 @@ def _make_model(
         diameter=info["diameter"],
         symmetric=bool(symmetries_continuous or symmetries_discrete),
         points=sample_surface(mesh, num_points, seed),
+        interfaces=interfaces,
     )
 
 
@@ -392,6 +405,7 @@ def get_object(
             num_points,
             seed,
             symmetries_continuous=_SYMMETRIES.get(name),
+            interfaces=PRIOR_INTERFACES.get(name, 1),
         )
     model = _ZOO_CACHE[key]
     if material is not None:
@@ -417,6 +431,7 @@ def object_from_mesh(
     symmetries_discrete: list | None = None,
     num_points: int = 1000,
     seed: int = 0,
+    interfaces: int = 1,
 ) -> ObjectModel:
     """Load a user mesh (``.ply``, ``.obj``, ``.stl``, ...) as an :class:`ObjectModel`.
 
@@ -431,6 +446,8 @@ def object_from_mesh(
         obj_id: BOP id (default: 1 + number of zoo objects).
         symmetries_continuous / symmetries_discrete: BOP symmetry entries (metres).
         num_points / seed: seeded model points.
+        interfaces: surfaces the light seen through the object crosses, for the priors (1 =
+            opaque; 2 = solid glass; 4 = a thin-walled glass vessel).
 
     Returns:
         The :class:`ObjectModel`.
@@ -465,6 +482,7 @@ def object_from_mesh(
         seed,
         symmetries_continuous,
         symmetries_discrete,
+        interfaces,
     )
 
 

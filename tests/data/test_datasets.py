@@ -1,3 +1,5 @@
+import shutil
+
 import numpy as np
 import pytest
 import torch
@@ -11,6 +13,7 @@ from pppkit.data import (
     load_split,
 )
 from pppkit.geometry import allocentric_to_egocentric, site_decode
+from pppkit.io import load_models_info, save_models_info
 
 FLOAT_KEYS = {
     "quad",
@@ -40,6 +43,7 @@ def _check_batch(batch, B, S, s, M):
     shapes = {
         "quad": (B, 4, 3, S, S),
         "eta": (B,),
+        "interfaces": (B,),
         "K": (B, 3, 3),
         "K_roi": (B, 3, 3),
         "roi_center": (B, 2),
@@ -68,6 +72,7 @@ def _check_batch(batch, B, S, s, M):
             assert batch[key].dtype == torch.float32, key
     assert batch["symmetric"].dtype == torch.bool
     assert batch["obj_id"].dtype == batch["im_id"].dtype == batch["scene_id"].dtype == torch.int64
+    assert batch["interfaces"].dtype == torch.int64 and bool((batch["interfaces"] >= 1).all())
     assert set(torch.unique(batch["mask"]).tolist()) <= {0.0, 1.0}
     assert batch["quad"].min() >= 0
     m = batch["mask"].bool().expand(-1, 3, -1, -1)
@@ -107,6 +112,7 @@ def test_datamodule_on_disk_shapes_and_targets(small_dataset):
     info = dm.object_info()
     assert [i["name"] for i in info] == ["cup", "can"] and [i["symmetric"] for i in info] == [False, False]
     assert info[1]["eta"] == 1.35 and len(info[0]["extents"]) == 3
+    assert [i["interfaces"] for i in info] == [1, 1]
 
 
 def test_gt_roi_and_roi_intrinsics(small_dataset):
@@ -145,6 +151,7 @@ def test_simulated_dataset_and_determinism():
     for key in SAMPLE_KEYS:
         assert torch.equal(sa[key], sb[key]), key
     assert sa["obj_id"].item() == 6 and a[0]["obj_id"].item() == 4
+    assert sa["interfaces"].item() == 4 and a[0]["interfaces"].item() == 1  # thin-walled glass, opaque metal
     assert sa["symmetric"].item() and not a[0]["symmetric"].item()
     assert sa["sym_R"].shape == a[0]["sym_R"].shape == (315, 3, 3)
     c = SimulatedPolarDataset(["fork", "bottle"], length=4, seed=6, camera=cam, in_size=32, out_size=8)
@@ -199,6 +206,19 @@ def test_bad_arguments(small_dataset, tmp_path):
         PolarPoseDataset(small_dataset, "all", ["cup"], etas={"cup": 1.7})[0]["eta"].item(),
         1.7,
     )
+
+
+def test_interfaces_come_from_models_info(small_dataset, tmp_path):
+    models = tmp_path / "models"
+    shutil.copytree(small_dataset / "models", models)
+    infos = load_models_info(models / "models_info.json")
+    assert [infos[i]["interfaces"] for i in sorted(infos)] == [1, 1]  # written by the render
+    infos[1]["interfaces"] = 2  # a user's solid glass cup
+    save_models_info(models / "models_info.json", infos)
+    assert PolarPoseDataset(small_dataset, "all", ["cup"], models_root=models)[0]["interfaces"].item() == 2
+    del infos[1]["interfaces"]  # a dataset written without it: the zoo's count, else 1
+    save_models_info(models / "models_info.json", infos)
+    assert PolarPoseDataset(small_dataset, "all", ["cup"], models_root=models)[0]["interfaces"].item() == 1
 
 
 def _epoch_batches(dm, epochs):

@@ -191,8 +191,9 @@ def test_compiled_kernel_matches_eager():
     priors = PolarPriors(compile=True)
     with torch.inference_mode(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        eager = PolarPriors(compile=False)(quad, eta, d.expand(2, -1, -1, -1))
-        compiled = priors(quad, eta, d.expand(2, -1, -1, -1))
+        interfaces = torch.tensor([1, 4])  # a diffuse and a thin-walled glass sample
+        eager = PolarPriors(compile=False)(quad, eta, d.expand(2, -1, -1, -1), interfaces)
+        compiled = priors(quad, eta, d.expand(2, -1, -1, -1), interfaces)
     # a failed compile falls back to eager with a warning and switches compile off: the compiled path must have run
     assert not [w for w in caught if "torch.compile failed" in str(w.message)], [str(w.message) for w in caught]
     assert priors.compile is True and priors._select_kernel(quad, False) is priors_module._compiled_kernel()

@@ -50,6 +50,7 @@ def test_zoo_objects(name):
     nocs = obj.mesh.vertices / obj.extents + 0.5
     assert nocs.min() >= -1e-6 and nocs.max() <= 1 + 1e-6
     assert obj.eta == ETAS[name]
+    assert obj.interfaces == (4 if name == "bottle" else 1)  # the bottle: thin-walled glass, two walls
     assert obj.points.shape == (1000, 3) and obj.points.dtype == np.float32
     assert np.allclose(obj.info["size_x"], obj.extents[0], atol=1e-6)
     assert obj.diameter >= obj.extents.max() - 1e-9
@@ -134,6 +135,12 @@ def test_object_from_mesh_units_and_errors(tmp_path):
     obj = object_from_mesh(path, "box", {"kind": "diffuse", "eta": 1.4}, unit="cm")
     assert np.allclose(obj.extents, [0.02, 0.04, 0.06])
     assert math.isclose(obj.diameter, math.sqrt(0.02**2 + 0.04**2 + 0.06**2), rel_tol=1e-6)
+    assert obj.interfaces == 1
+    glass = object_from_mesh(path, "box", {"kind": "transparent", "eta": 1.5}, unit="cm", interfaces=2)
+    assert glass.interfaces == 2
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="interfaces"):
+            object_from_mesh(path, "box", {"kind": "transparent", "eta": 1.5}, interfaces=bad)
     with pytest.raises(ValueError, match="unit"):
         object_from_mesh(path, "box", {"kind": "diffuse", "eta": 1.4}, unit="furlong")
     with pytest.raises(FileNotFoundError, match="nope.ply"):
