@@ -1,31 +1,38 @@
-"""PPP-Net training throughput and accuracy parity on this CPU, fp32 eager against the default path; prints one JSON line.
+"""PPP-Net training throughput and accuracy parity on this CPU, every path against fp32 eager; prints one JSON line.
 
-Two paths, measured in the same process with their steps interleaved (the machine is shared: a
-figure from another run or another process is not comparable):
+Four paths, measured in the same process in interleaved blocks of steps (the machine is shared:
+a figure from another run or another process is not comparable):
 
 - ``fp32_eager``: the training step as it was: float32, NCHW weights, Adam (foreach), the
   dataset decoding every PNG each time (``cache_bytes=0``);
 - ``default``: what the configs now train with: ``trainer/cpu.yaml``'s ``precision``
   (``bf16-mixed`` = bfloat16 autocast around forward and loss, as Lightning does),
   ``model/pppnet.yaml``'s ``channels_last``, the demo's optimizer (``optim/adamw.yaml``) and the
-  data module's frame cache (``cache_bytes``, its default budget; PNGs decoded once).
+  data module's frame cache (``cache_bytes``, its default budget; PNGs decoded once);
+- ``compiled``: the default path with the network and its losses compiled for training
+  (:func:`pppkit.models.compile_for_training`); ``compile_s`` is the time its warm-up spent
+  beyond its steady step time (inductor's on-disk cache, when warm from an earlier run, shortens it);
+- ``compiled_worker``: ``compiled`` with loading off the critical path: one persistent DataLoader
+  worker (its own frame cache) prepares the next batches while the main process trains.
 
 A step is forward + ``PPPLitModule.compute_loss`` (PoseLoss + GeometryLoss) + backward +
 optimizer step, batch ``--batch``. Per size (``demo``: ResNet-18, ROI 64 -> 16, width 64;
 ``cpu``: ResNet-18, ROI 128 -> 32, width 128) it reports samples/s with data loading included
 (batches from a small dataset rendered into a temporary folder in the on-disk layout, read by
 ``PolarDataModule`` in the main process as the demo does, after one warm-up epoch) and excluded
-(one cached batch), and the speed-up. At the demo size it also times bfloat16 autocast on the
+(one cached batch), and each path's ratio to fp32 eager (``ratio``). Each path runs blocks of
+``BLOCK`` steps in turn, the first ``SKIP`` of each untimed (batches a worker prefetched while
+the other paths ran would flatter it), and the medians of the timed steps are reported. At the demo size it also times bfloat16 autocast on the
 cached batch in NCHW and channels-last (``bf16_*``), and whether this CPU has bfloat16
 instructions (``native_bf16``): without them bfloat16 is emulated and slower.
 
 Accuracy parity (``--parity-steps``, 0 skips it): the demo size trained from the same seed on
-the same batches (one loader, each batch fed to both paths) with AdamW lr 2e-3 in both; the
+the same batches (one loader, each batch fed to the fp32-eager, default and compiled paths) with AdamW lr 2e-3 in both; the
 final loss is the mean of the last 20 steps; the median rotation error (allocentric, symmetry
 aware, degrees) is over ``--eval-rois`` held-out test ROIs.
 
 Usage: ``python benchmarks/train.py [--steps 4] [--parity-steps 300] [--sizes demo cpu] [--threads 2]``
-(the parity run dominates: about 2 x 300 demo steps).
+(the parity run dominates: about 3 x 300 demo steps).
 """
 
 from __future__ import annotations
@@ -50,7 +57,7 @@ import pppkit
 from pppkit.data import DEFAULT_CAMERA, PolarDataModule, write_dataset
 from pppkit.lit.module import PPPLitModule
 from pppkit.metrics import rotation_error
-from pppkit.models import cpu_has_native_bf16
+from pppkit.models import compile_for_training, cpu_has_native_bf16
 
 CONF = Path(pppkit.__file__).parent / "conf"
 
@@ -90,6 +97,20 @@ def fp32_path() -> dict[str, Any]:
     }
 
 
+def paths() -> dict[str, dict[str, Any]]:
+    """Every measured path's settings (``compile``: compile_for_training; ``workers``: DataLoader workers)."""
+    default = default_path()
+    return {
+        "fp32_eager": fp32_path(),
+        "default": default,
+        "compiled": {**default, "compile": True},
+        "compiled_worker": {**default, "compile": True, "workers": 1},
+    }
+
+
+BLOCK, SKIP = 4, 2  # steps per turn of a path, and untimed ones at its start (a worker prefetches 2 batches)
+
+
 PARITY_OPTIM = {"_target_": "torch.optim.AdamW", "lr": 2e-3, "weight_decay": 1e-2}
 
 
@@ -107,6 +128,8 @@ class Trainer:
         # eager priors in both paths: the compiled kernel's first call costs a minute on this CPU and is shared
         model = {**size, "channels_last": path["channels_last"], "priors": {"compile": False}}
         self.module = PPPLitModule(model=model, objects=[])
+        if path.get("compile", False):
+            compile_for_training(self.module.net, self.module.pose_loss, self.module.geometry_loss)
         self.opt = make_optimizer(self.module.parameters(), path["optim"])
         self.bf16 = path["precision"].startswith("bf16")
         self.losses: list[float] = []
@@ -132,42 +155,58 @@ def forever(dm: PolarDataModule) -> Iterator[Batch]:
         yield from dm.train_dataloader()
 
 
-def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int) -> PolarDataModule:
+def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int, workers: int = 0) -> PolarDataModule:
     dm = PolarDataModule(
         root,
         ["can"],
         in_size=size["in_size"],
         out_size=size["out_size"],
         batch_size=batch,
-        num_workers=0,
+        num_workers=workers,
         pin_memory=False,
         cache_bytes=cache_bytes,
+        persistent_workers=workers > 0,
     )
     dm.setup("fit")
     return dm
 
 
-def interleaved(runs: dict[str, Callable[[], int]], steps: int) -> dict[str, float]:
-    """samples/s of each run, timed step by step in turn so that the load hits all alike (median)."""
+def interleaved(runs: dict[str, Callable[[], int]], rounds: int) -> dict[str, float]:
+    """samples/s of each run, timed in blocks of BLOCK steps in turn so that the load hits all alike (median of the timed steps)."""
     times: dict[str, list[float]] = {name: [] for name in runs}
-    for _ in range(steps):
+    for _ in range(rounds):
         for name, run in runs.items():
-            t0 = time.perf_counter()
-            n = run()
-            times[name].append((time.perf_counter() - t0) / n)
+            for k in range(BLOCK):
+                t0 = time.perf_counter()
+                n = run()
+                if k >= SKIP:
+                    times[name].append((time.perf_counter() - t0) / n)
     return {name: round(1.0 / statistics.median(t), 3) for name, t in times.items()}
+
+
+def with_ratios(speeds: dict[str, float]) -> dict[str, Any]:
+    """samples/s per path and each path's ratio to fp32 eager (measured in the same run)."""
+    ref = speeds["fp32_eager"]
+    return {**speeds, "ratio": {p: round(v / ref, 3) for p, v in speeds.items() if p != "fp32_eager"}}
 
 
 def throughput(
     root: str, name: str, size: Mapping[str, Any], batch: int, steps: int, warm_epochs: int
 ) -> dict[str, Any]:
-    paths = {"fp32_eager": fp32_path(), "default": default_path()}
-    trainers = {p: Trainer(size, spec) for p, spec in paths.items()}
-    loaders = {p: forever(data_module(root, size, batch, spec["cache_bytes"])) for p, spec in paths.items()}
+    specs = paths()
+    trainers = {p: Trainer(size, spec) for p, spec in specs.items()}
+    loaders = {
+        p: forever(data_module(root, size, batch, spec["cache_bytes"], spec.get("workers", 0)))
+        for p, spec in specs.items()
+    }
     batches_per_epoch = len(data_module(root, size, batch, 0).train_dataloader())
-    for p, trainer in trainers.items():  # warm-up: allocator, oneDNN primitives, and the default path's cache filled
-        for _ in range(warm_epochs * batches_per_epoch):
+    warm_s: dict[str, float] = {}
+    for p, trainer in trainers.items():  # warm-up: allocator, oneDNN primitives, compilation, frame caches filled
+        t0 = time.perf_counter()
+        for _ in range(max(1, warm_epochs) * batches_per_epoch):
             trainer.step(next(loaders[p]))
+        warm_s[p] = time.perf_counter() - t0
+    warm_steps = max(1, warm_epochs) * batches_per_epoch
 
     def loaded(p: str) -> Callable[[], int]:
         def run() -> int:
@@ -182,12 +221,16 @@ def throughput(
     def compute(trainer: Trainer) -> Callable[[], int]:
         return lambda: (trainer.step(cached), cached["quad"].shape[0])[1]
 
-    with_loading = interleaved({p: loaded(p) for p in paths}, steps)
-    without = interleaved({p: compute(t) for p, t in trainers.items()}, steps)
+    with_loading = interleaved({p: loaded(p) for p in specs}, steps)
+    # the worker changes nothing without loading: compute alone is timed for the other three
+    without = interleaved({p: compute(t) for p, t in trainers.items() if p != "compiled_worker"}, steps)
+    compiled_step_s = batch / without["compiled"]
     out: dict[str, Any] = {
         "config": dict(size),
-        "with_loading": {**with_loading, "speedup": round(with_loading["default"] / with_loading["fp32_eager"], 3)},
-        "without_loading": {**without, "speedup": round(without["default"] / without["fp32_eager"], 3)},
+        "with_loading": with_ratios(with_loading),
+        "without_loading": with_ratios(without),
+        "compile_s": round(warm_s["compiled"] - warm_steps * compiled_step_s, 1),
+        "warmup_steps": warm_steps,
     }
     if name == "demo":
         bf16 = {
@@ -198,15 +241,18 @@ def throughput(
         }
         for trainer in bf16.values():
             trainer.step(cached)
-        out["without_loading"].update(interleaved({p: compute(t) for p, t in bf16.items()}, max(1, steps // 2)))
+        bf16_speeds = interleaved({p: compute(t) for p, t in bf16.items()}, max(1, steps // 2))
+        ref = without["fp32_eager"]
+        out["without_loading"].update(bf16_speeds)
+        out["without_loading"]["ratio"].update({p: round(v / ref, 3) for p, v in bf16_speeds.items()})
     return out
 
 
 def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
     size = SIZES["demo"]
-    # the same optimizer in both: the parity of precision and layout only
-    paths = {"fp32_eager": fp32_path(), "default": default_path()}
-    trainers = {p: Trainer(size, {**spec, "optim": PARITY_OPTIM}) for p, spec in paths.items()}
+    # the same optimizer in all: the parity of precision, layout and compilation only
+    specs = {p: spec for p, spec in paths().items() if p != "compiled_worker"}  # the worker changes no value
+    trainers = {p: Trainer(size, {**spec, "optim": PARITY_OPTIM}) for p, spec in specs.items()}
     loader = forever(data_module(root, size, batch, 0))
     for _ in range(steps):
         b = next(loader)
@@ -228,13 +274,17 @@ def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
             "re_median_deg": round(float(errors.median()), 2),
             "eval_rois": int(errors.numel()),
         }
-    out["loss_ratio"] = round(out["default"]["final_loss"] / out["fp32_eager"]["final_loss"], 4)
+    out["loss_ratio"] = {
+        p: round(out[p]["final_loss"] / out["fp32_eager"]["final_loss"], 4) for p in specs if p != "fp32_eager"
+    }
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=4, help="timed steps per path and measurement (median)")
+    parser.add_argument(
+        "--steps", type=int, default=4, help="rounds per path and measurement: blocks of BLOCK steps, SKIP untimed"
+    )
     parser.add_argument(
         "--warm-epochs", type=int, default=1, help="untimed epochs before timing (fills the frame cache)"
     )
@@ -260,7 +310,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as root:
         t0 = time.perf_counter()
         write_dataset(
-            root, ["can"], num_frames=args.frames, camera=DEFAULT_CAMERA.scaled(0.5), train_fraction=0.5, seed=0, progress=False
+            root,
+            ["can"],
+            num_frames=args.frames,
+            camera=DEFAULT_CAMERA.scaled(0.5),
+            train_fraction=0.5,
+            seed=0,
+            progress=False,
         )
         result["render_s"] = round(time.perf_counter() - t0, 1)
         for name in args.sizes:

@@ -24,6 +24,7 @@ loss:                  # kwargs of pppkit.losses.PoseLoss / GeometryLoss (term w
 teacher:               # Patch-PnP sees ground-truth NOCS/normals for a share 1 - step/steps of the samples
   steps: 0             # during the first `steps` optimisation steps; 0 = off (the paper)
 lr_factors: {}         # lr factor per part of PPPNet, e.g. {pnp: 0.25}: Patch-PnP at a quarter of optim.lr
+compile: false         # torch.compile the network and its losses for training (compile_for_training; docs/experiments.md)
 checkpoint:
   monitor: val/${pnp.primary}/add_s@0.1d   # mean ADD(-S) recall at 0.1 d of the primary solver
   mode: max

@@ -29,6 +29,7 @@ from pppkit.lit.provenance import (
     with_absolute_root,
 )
 from pppkit.lit.report import primary_score, write_report
+from pppkit.models import compile_for_training
 
 __all__ = [
     "EvalOutcome",
@@ -231,6 +232,8 @@ def run_train(
         teacher=cfg.get("teacher"),
         lr_factors=cfg.get("lr_factors"),
     )
+    if cfg.get("compile", False):  # in place: parameter names, checkpoints and the optimizer unchanged
+        compile_for_training(module.net, module.pose_loss, module.geometry_loss)
     trainer, checkpoint, last_checkpoint = make_trainer(cfg, run_dir, callbacks)
     if trainer.is_global_zero:
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))

@@ -5,6 +5,7 @@
 :class:`GeometryHeads` and :class:`~pppkit.pnp.PatchPnP`; every block is usable on its own.
 """
 
+from pppkit.models.compile import compile_for_training
 from pppkit.models.decoder import GeometryHeads, GeometryMaps, SkipDecoder
 from pppkit.models.encoder import (
     RESNET_LAYERS,
@@ -64,6 +65,7 @@ __all__ = [
     "SkipDecoder",
     "VariantSpec",
     "adapt_input_conv",
+    "compile_for_training",
     "cpu_has_native_bf16",
     "scale_gradient",
     "encode_aolp",

@@ -59,7 +59,8 @@ def as_eta(eta: float | Tensor, like: Tensor, name: str = "eta") -> float | Tens
                 f"{name} of shape {tuple(eta.shape)} does not broadcast to {tuple(like.shape)} "
                 "(give a float, a (B,) tensor or a tensor broadcastable to the input)"
             )
-    # a value check reads the data: torch.export cannot trace it (callers validate before exporting)
-    if not torch.compiler.is_exporting() and not bool((eta > 1.0).all()):
+    # a value check reads the data: torch.export and torch.compile cannot trace it (it would split a
+    # compiled graph in two); callers validate before exporting, and eager calls check
+    if not torch.compiler.is_compiling() and not bool((eta > 1.0).all()):
         raise ValueError(f"{name} must be > 1 everywhere, got min {eta.min().item()}")
     return eta

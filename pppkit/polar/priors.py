@@ -263,8 +263,8 @@ def _as_interfaces(interfaces: int | Tensor | None, batch: int, like: Tensor) ->
         raise ValueError(
             f"interfaces must be an int or a ({batch},) tensor, one count per sample, got {tuple(interfaces.shape)}"
         )
-    # a value check reads the data: torch.export cannot trace it (callers validate before exporting)
-    if not torch.compiler.is_exporting() and not bool((interfaces >= 1).all()):
+    # a value check reads the data: not traced under torch.export / torch.compile (see as_eta)
+    if not torch.compiler.is_compiling() and not bool((interfaces >= 1).all()):
         raise ValueError(
             f"interfaces must be >= 1 (1 = diffuse, 4 = thin-walled glass), got min {int(interfaces.min())}"
         )

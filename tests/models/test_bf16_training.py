@@ -1,7 +1,9 @@
-"""Mixed-precision and channels-last training of PPPNet: finite steps that learn, the layout kept, the bf16 guard."""
+"""Mixed-precision, channels-last and compiled training of PPPNet: finite steps that learn, the layout kept, the bf16
+guard, compiled steps equal to eager ones."""
 
 from __future__ import annotations
 
+import copy
 import warnings
 from pathlib import Path
 
@@ -12,7 +14,7 @@ from torch import nn
 
 import pppkit
 from pppkit.losses import GeometryLoss, PoseLoss
-from pppkit.models import PPPNet, pppnet
+from pppkit.models import PPPNet, compile_for_training, pppnet
 
 CONF = Path(pppkit.__file__).parent / "conf"
 TINY = OmegaConf.to_container(OmegaConf.load(CONF / "model/size/tiny.yaml"))
@@ -130,3 +132,30 @@ def test_bf16_autocast_warns_where_bf16_is_emulated(monkeypatch: pytest.MonkeyPa
 
 def test_training_config_defaults_to_channels_last() -> None:
     assert OmegaConf.load(CONF / "model/pppnet.yaml").channels_last is True
+
+
+@pytest.mark.slow
+def test_compiled_training_steps_match_eager() -> None:
+    """Three Adam steps of the tiny PPPNet: compiled (network and losses) against eager, same start."""
+    torch.manual_seed(0)
+    eager = PPPNet(**TINY, channels_last=True).train()
+    compiled = copy.deepcopy(eager)
+    pose, geometry = PoseLoss(), GeometryLoss()
+    compile_for_training(compiled, pose, geometry)
+    b = batch(B=2)
+    losses: dict[str, list[float]] = {"eager": [], "compiled": []}
+    for name, net in (("eager", eager), ("compiled", compiled)):
+        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+        for _ in range(3):
+            out = net(b["quad"], b["eta"], b["coords2d"], b["extents"], b["K_roi"])
+            lp, _ = pose(out.R_allo, b["R_allo"], out.site, b["site"], b["points"], b["extents"])
+            lg, _ = geometry(out.mask_logits, out.nocs, out.normals, b["mask"], b["nocs"], b["normals"])
+            loss = lp + lg
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses[name].append(float(loss))
+    torch.testing.assert_close(torch.tensor(losses["compiled"]), torch.tensor(losses["eager"]), rtol=1e-3, atol=1e-4)
+    for pe, pc in zip(eager.parameters(), compiled.parameters()):
+        torch.testing.assert_close(pc, pe, rtol=1e-3, atol=1e-4)
+    assert compiled._compiled_call_impl is not None and list(compiled.state_dict()) == list(eager.state_dict())
