@@ -159,3 +159,12 @@ def test_compiled_training_steps_match_eager() -> None:
     for pe, pc in zip(eager.parameters(), compiled.parameters()):
         torch.testing.assert_close(pc, pe, rtol=1e-3, atol=1e-4)
     assert compiled._compiled_call_impl is not None and list(compiled.state_dict()) == list(eager.state_dict())
+
+
+@pytest.mark.slow
+def test_pppnet_traces_as_one_graph() -> None:
+    """No graph break (a data-dependent check would split the compiled step into several graphs)."""
+    net = PPPNet(**TINY, channels_last=True).train()
+    b = batch(B=2)
+    explained = torch._dynamo.explain(net)(b["quad"], b["eta"], b["coords2d"], b["extents"], b["K_roi"])
+    assert explained.graph_count == 1 and explained.graph_break_count == 0, explained.break_reasons
