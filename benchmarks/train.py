@@ -1,6 +1,6 @@
 """PPP-Net training throughput and accuracy parity on this CPU, every path against fp32 eager; prints one JSON line.
 
-Four paths, measured in the same process in interleaved blocks of steps (the machine is shared:
+Three paths (four with ``--worker``), measured in the same process in interleaved blocks of steps (the machine is shared:
 a figure from another run or another process is not comparable):
 
 - ``fp32_eager``: the training step as it was: float32, NCHW weights, Adam (foreach), the
@@ -12,7 +12,7 @@ a figure from another run or another process is not comparable):
 - ``compiled``: the default path with the network and its losses compiled for training
   (:func:`pppkit.models.compile_for_training`); ``compile_s`` is the time its warm-up spent
   beyond its steady step time (inductor's on-disk cache, when warm from an earlier run, shortens it);
-- ``compiled_worker``: ``compiled`` with loading off the critical path: one persistent DataLoader
+- ``compiled_worker`` (``--worker``): ``compiled`` with loading off the critical path: one persistent DataLoader
   worker (its own frame cache) prepares the next batches while the main process trains.
 
 A step is forward + ``PPPLitModule.compute_loss`` (PoseLoss + GeometryLoss) + backward +
@@ -97,15 +97,13 @@ def fp32_path() -> dict[str, Any]:
     }
 
 
-def paths() -> dict[str, dict[str, Any]]:
-    """Every measured path's settings (``compile``: compile_for_training; ``workers``: DataLoader workers)."""
+def paths(worker: bool = False) -> dict[str, dict[str, Any]]:
+    """The measured paths' settings (``compile``: compile_for_training; ``workers``: DataLoader workers)."""
     default = default_path()
-    return {
-        "fp32_eager": fp32_path(),
-        "default": default,
-        "compiled": {**default, "compile": True},
-        "compiled_worker": {**default, "compile": True, "workers": 1},
-    }
+    out = {"fp32_eager": fp32_path(), "default": default, "compiled": {**default, "compile": True}}
+    if worker:
+        out["compiled_worker"] = {**default, "compile": True, "workers": 1}
+    return out
 
 
 BLOCK, SKIP = 4, 2  # steps per turn of a path, and untimed ones at its start (a worker prefetches 2 batches)
@@ -191,9 +189,9 @@ def with_ratios(speeds: dict[str, float]) -> dict[str, Any]:
 
 
 def throughput(
-    root: str, name: str, size: Mapping[str, Any], batch: int, steps: int, warm_epochs: int
+    root: str, name: str, size: Mapping[str, Any], batch: int, steps: int, warm_epochs: int, worker: bool
 ) -> dict[str, Any]:
-    specs = paths()
+    specs = paths(worker)
     trainers = {p: Trainer(size, spec) for p, spec in specs.items()}
     loaders = {
         p: forever(data_module(root, size, batch, spec["cache_bytes"], spec.get("workers", 0)))
@@ -294,6 +292,7 @@ def main() -> None:
     parser.add_argument("--parity-steps", type=int, default=300, help="0 skips the accuracy-parity run")
     parser.add_argument("--eval-rois", type=int, default=64)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--worker", action="store_true", help="also time compiled_worker (one loader worker process)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -320,7 +319,7 @@ def main() -> None:
         )
         result["render_s"] = round(time.perf_counter() - t0, 1)
         for name in args.sizes:
-            result[name] = throughput(root, name, SIZES[name], args.batch, args.steps, args.warm_epochs)
+            result[name] = throughput(root, name, SIZES[name], args.batch, args.steps, args.warm_epochs, args.worker)
             load.append(os.getloadavg()[0])
         if args.parity_steps > 0:
             result["parity"] = parity(root, args.batch, args.parity_steps, args.eval_rois)
