@@ -157,9 +157,9 @@ def test_compiled_training_steps_match_eager() -> None:
             losses[name].append(float(loss))
     torch.testing.assert_close(torch.tensor(losses["compiled"]), torch.tensor(losses["eager"]), rtol=1e-3, atol=1e-4)
     # Adam divides by sqrt(v): a near-zero gradient's rounding (fused kernels reassociate sums)
-    # can move a weight by up to lr per step, so parameters agree to a few lr, not to float eps
+    # can move a weight by up to lr per step either way: the two runs agree to 2 · steps · lr
     for pe, pc in zip(eager.parameters(), compiled.parameters()):
-        torch.testing.assert_close(pc, pe, rtol=0, atol=3e-3)
+        torch.testing.assert_close(pc, pe, rtol=0, atol=2 * 3 * 1e-3)
     assert compiled._compiled_call_impl is not None and list(compiled.state_dict()) == list(eager.state_dict())
 
 
