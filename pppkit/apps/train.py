@@ -16,6 +16,7 @@ from pppkit.apps.data import build_datamodule, ensure_dataset, object_info
 from pppkit.config import config_differences, instantiate_config, plain
 from pppkit.geometry import RoiConfig
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
+from pppkit.models import compile_for_training
 from pppkit.reporting.curves import plot_learning_curve
 from pppkit.reporting.evaluation import EvalOutcome, evaluate_net
 from pppkit.reporting.provenance import data_record, with_absolute_root
@@ -95,6 +96,8 @@ def run_train(
         teacher=cfg.get("teacher"),
         lr_factors=cfg.get("lr_factors"),
     )
+    if cfg.get("compile", False):  # in place: parameter names, checkpoints and the optimizer unchanged
+        compile_for_training(module.net, module.pose_loss, module.geometry_loss)
     trainer, checkpoint, last_checkpoint = make_trainer(cfg, run_dir, callbacks)
     if trainer.is_global_zero:
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))

@@ -213,6 +213,7 @@ def _write_models(root: Path, objects: list[ObjectModel]) -> None:
             **obj.info,
             "name": obj.name,
             "eta": obj.eta,
+            "interfaces": obj.interfaces,
             "material": material,
         }
     tmp = models / ".models_info.json.tmp"

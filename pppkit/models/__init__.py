@@ -8,6 +8,7 @@ a :class:`SkipDecoder`, :class:`GeometryHeads` and :class:`~pppkit.pnp.PatchPnP`
 usable on its own, and ``conf/model/*.yaml`` compose them with Hydra.
 """
 
+from pppkit.models.compile import compile_for_training
 from pppkit.models.decoder import GeometryHeads, GeometryMaps, SkipDecoder
 from pppkit.models.encoder import (
     RESNET_LAYERS,
@@ -62,6 +63,7 @@ __all__ = [
     "ResNetEncoder",
     "SkipDecoder",
     "adapt_input_conv",
+    "compile_for_training",
     "cpu_has_native_bf16",
     "scale_gradient",
     "encode_aolp",

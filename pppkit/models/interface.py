@@ -30,7 +30,9 @@ __all__ = ["POSE_INPUT_KEYS", "PoseModel", "PoseOutput"]
 #: the ROI side ``in_size``, ``s`` the output side ``out_size``):
 #: ``quad (B, 4, C, S, S)`` linear polarised ROI (0, 45, 90, 135°); ``eta (B,)`` refractive index
 #: of each ROI's object; ``coords2d (B, coord_channels, s, s)`` 2D coordinate map;
-#: ``extents (B, 3)`` model extents in metres; ``K_roi (B, 3, 3)`` intrinsics of the ROI.
+#: ``extents (B, 3)`` model extents in metres; ``K_roi (B, 3, 3)`` intrinsics of the ROI. An
+#: optional ``interfaces (B,)`` int64 (surfaces the light crossed: 4 for a thin-walled glass
+#: vessel) is in every batch pppkit makes; models with physical priors pass it to ``PolarPriors``.
 POSE_INPUT_KEYS: tuple[str, ...] = ("quad", "eta", "coords2d", "extents", "K_roi")
 
 

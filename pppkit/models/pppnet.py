@@ -193,7 +193,9 @@ class PPPNet(PoseModel):
 
     # -- stages (public so that the benchmark and custom models can time or reuse each one) --
 
-    def compute_priors(self, quad: Tensor, eta: Tensor | float, K_roi: Tensor) -> PolarPriorsResult | None:
+    def compute_priors(
+        self, quad: Tensor, eta: Tensor | float, K_roi: Tensor, interfaces: Tensor | int | None = None
+    ) -> PolarPriorsResult | None:
         """Physical priors of the quadruplet ROI (None without a priors layer).
 
         Runs outside any autocast region: the Fresnel inversion needs full precision.
@@ -202,6 +204,8 @@ class PPPNet(PoseModel):
             quad: :math:`(B, 4, C, S, S)` linear polarised ROI.
             eta: refractive index, float or :math:`(B,)`.
             K_roi: :math:`(B, 3, 3)` ROI intrinsics (the viewing ray of each pixel).
+            interfaces: surfaces the light of each ROI's object crossed (the batch key
+                ``interfaces``: 4 for a thin-walled glass vessel, 1 for an opaque body), or None (1).
 
         Returns:
             :class:`~pppkit.polar.PolarPriorsResult` or None.
@@ -209,7 +213,8 @@ class PPPNet(PoseModel):
         if self.priors is None:
             return None
         with torch.autocast(device_type=quad.device.type, enabled=False):
-            return self.priors(quad, eta, view_directions(K_roi, quad.shape[-2], quad.shape[-1]))
+            rays = view_directions(K_roi, quad.shape[-2], quad.shape[-1])
+            return self.priors(quad, eta, rays, interfaces=interfaces)
 
     def encode(self, quad: Tensor, priors: PolarPriorsResult | None) -> list[list[Tensor]]:
         """Each branch's input block and encoder; one feature pyramid per branch."""
@@ -219,7 +224,7 @@ class PPPNet(PoseModel):
         """Priors, branches, decoder and dense heads: mask logits, NOCS, normals (or None) and the priors."""
         quad = batch["quad"]
         _warn_if_emulated_bf16(quad.device)
-        priors = self.compute_priors(quad, batch["eta"], batch["K_roi"])
+        priors = self.compute_priors(quad, batch["eta"], batch["K_roi"], batch.get("interfaces"))
         dense = self.heads(self.decoder(self.encode(quad, priors)))
         return PoseOutput(mask_logits=dense.mask_logits, nocs=dense.nocs, normals=dense.normals, priors=priors)
 
@@ -272,7 +277,7 @@ class PPPNet(PoseModel):
         if bf16 is None:
             bf16 = quad.device.type == "cuda" or (quad.device.type == "cpu" and cpu_has_native_bf16())
         with torch.inference_mode():
-            priors = self.compute_priors(quad, batch["eta"], batch["K_roi"])
+            priors = self.compute_priors(quad, batch["eta"], batch["K_roi"], batch.get("interfaces"))
             with torch.autocast(device_type=quad.device.type, dtype=torch.bfloat16, enabled=bf16):
                 features = self.decoder(self.encode(quad, priors))
             dense = self.heads(features.to(quad.dtype))
