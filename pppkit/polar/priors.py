@@ -107,6 +107,9 @@ class PolarPriors(nn.Module):
             once more, shape-generic);
             ``PPPKIT_COMPILE=0`` in the environment turns that off. The eager path computes the same.
         projection: ``"perspective"`` or ``"orthographic"`` (see above).
+        transmitted: use the ``interfaces`` given to :meth:`forward` (the transmitted model of
+            transparent objects); False ignores them, so every object gets the single-interface
+            diffuse model (the baseline the transmitted model is measured against).
 
     Example:
         >>> quad = torch.rand(2, 4, 3, 8, 8)
@@ -123,8 +126,10 @@ class PolarPriors(nn.Module):
         luminance_weights: Sequence[float] | None = None,
         compile: bool | None = None,
         projection: str = "perspective",
+        transmitted: bool = True,
     ) -> None:
         super().__init__()
+        self.transmitted = bool(transmitted)
         if projection not in PROJECTIONS:
             raise ValueError(f"projection must be one of {PROJECTIONS}, got {projection!r}")
         self.projection = projection
@@ -199,7 +204,7 @@ class PolarPriors(nn.Module):
             if self.projection == "orthographic":
                 view_dirs = None
         eta = as_eta(eta, quad[:, 0, 0])
-        interfaces = _as_interfaces(interfaces, b, quad)
+        interfaces = _as_interfaces(interfaces if self.transmitted else None, b, quad)
         weights = self._weights(c, quad)
         pinv = None if _is_default(self.angles) else _design(self.angles)[1].to(device=quad.device, dtype=quad.dtype)
         needs_grad = torch.is_grad_enabled() and any(

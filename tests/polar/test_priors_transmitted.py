@@ -120,3 +120,14 @@ def test_interface_errors():
         priors(quad, 1.5, interfaces=torch.tensor([0, 4]))
     with pytest.raises(ValueError, match="interfaces"):
         priors(quad, 1.5, interfaces=0)
+
+
+def test_transmitted_false_ignores_the_interfaces():
+    """The single-interface baseline: PolarPriors(transmitted=False) gives every object the diffuse model."""
+    torch.manual_seed(0)
+    quad = torch.rand(2, 4, 3, 8, 8)
+    baseline = PolarPriors(compile=False)(quad, 1.52)
+    off = PolarPriors(compile=False, transmitted=False)(quad, 1.52, interfaces=torch.tensor([4, 4]))
+    on = PolarPriors(compile=False)(quad, 1.52, interfaces=torch.tensor([4, 4]))
+    assert torch.equal(off.normals, baseline.normals)
+    assert not torch.allclose(on.normals_diffuse, baseline.normals_diffuse)

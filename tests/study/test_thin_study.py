@@ -88,7 +88,11 @@ def test_thin_runs_rgb_and_full_on_three_objects_with_one_recipe():
     core = _runs("core", only=("fork-full-s0",))["fork-full-s0"]["data"]["render"]
     assert core == {**runs["fork-rgb-s0"]["data"]["render"], "extra_train_frames": 0}
     glass = _runs("thin_glass")
-    assert list(glass) == ["bottle-full-s0"] and glass["bottle-full-s0"] == runs["bottle-full-s0"]
+    assert list(glass) == ["bottle-full-s0", "bottle-single_interface-s0"]
+    assert glass["bottle-full-s0"] == runs["bottle-full-s0"]  # the bottle's own 4 interfaces, as in thin
+    single = glass["bottle-single_interface-s0"]["model"]
+    assert config_differences(single, runs["bottle-full-s0"]["model"]) == ["priors.transmitted"]
+    assert single["priors"]["transmitted"] is False
 
 
 @pytest.mark.parametrize("name", ["thin", "thin_glass"])

@@ -20,6 +20,7 @@ priors:                             # pppkit.polar.PolarPriors (+model.priors.an
   _target_: pppkit.polar.PolarPriors
   projection: perspective           # perspective (each pixel's ray) | orthographic (the optical axis)
   per_channel: false                # AOLP/DOLP per colour channel: needs the polar fusion's polar_channels = image_channels
+  transmitted: true                 # transparent objects (interfaces > 1 in their facts: the bottle) get the transmitted model
 branches:                           # name -> input block + encoder, in the decoder's order; null drops one
   polar:
     fusion: {_target_: pppkit.models.PolarFusion, _partial_: true, image_channels: "${model.image_channels}", polar_channels: 1,

@@ -8,9 +8,7 @@ defaults:
 name: thin_glass
 objects: [bottle]
 variants:
-  full: []
-  # glass: [model.priors...]   # placeholder: the transmitted-priors option of PolarPriors (a `model.priors`
-  #                            # key; which objects transmit is in their facts, like eta) is not on main yet.
-  #                            # Until this variant is added, `full` repeats thin's bottle-full-s0.
+  full: []                                      # the bottle's priors with its 4 interfaces (its facts)
+  single_interface: [model.priors.transmitted=false]   # the single-interface diffuse model, as before
 seeds: [0]
-reference: full
+reference: single_interface
