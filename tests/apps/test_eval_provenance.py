@@ -9,7 +9,7 @@ import sys
 
 import pytest
 import torch
-from lit_support import TINY, compose
+from lit_support import TINY, can_data, compose
 
 from pppkit.apps.data import run_render
 from pppkit.apps.evaluate import data_config_from_run, run_eval
@@ -18,18 +18,9 @@ from pppkit.data import DatasetMismatchError, fingerprint_hash, load_fingerprint
 from pppkit.inference.checkpoint import load_checkpoint
 
 DATA = [
-    "data.name=prov",
-    "data.root=rel_data",  # relative: resolved against the working directory of the training run
-    "data.objects=[can]",
-    "data.camera={scale:0.15}",
-    "data.render.num_frames=6",
-    "data.render.train_fraction=0.5",
-    "data.render.workers=0",
-    "data.render.write_depth=false",
-    "data.batch_size=2",
-    "data.num_workers=0",
-    "data.num_points=100",
-]
+    *can_data("prov", frames=6, scale=0.15, points=100),
+    "data.root=rel_data",
+]  # root relative: resolved against the training run's working directory
 EVAL = ["eval.overlays=0", "eval.sheet=0"]
 
 

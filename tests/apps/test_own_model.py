@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from lit_support import TINY, compose
+from lit_support import TINY, can_data, compose
 
 from pppkit.apps.data import build_datamodule
 from pppkit.apps.train import run_train
@@ -25,18 +25,7 @@ from pppkit.config import UntrustedTargetError
 from pppkit.inference import Predictor, image_to_quad, load_checkpoint
 
 EXAMPLE = Path(__file__).parents[2] / "examples" / "own_model"
-DATA = [
-    "data.name=own",
-    "data.objects=[can]",
-    "data.camera={scale:0.2}",
-    "data.render.num_frames=6",
-    "data.render.train_fraction=0.5",
-    "data.render.workers=0",
-    "data.render.write_depth=false",
-    "data.batch_size=2",
-    "data.num_workers=0",
-    "data.num_points=200",
-]
+DATA = can_data("own", frames=6)
 USER = [f"hydra.searchpath=[file://{EXAMPLE / 'conf'}]", "model=polarnet"]
 
 

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from lit_support import TINY, compose
+from lit_support import TINY, can_data, compose
 
 from pppkit.apps.data import build_datamodule
 from pppkit.apps.evaluate import run_eval
@@ -19,18 +19,7 @@ from pppkit.inference.predictor import Predictor
 from pppkit.io import read_bop_results
 from pppkit.polar import demosaic
 
-DATA = [
-    "data.name=smoke",
-    "data.objects=[can]",
-    "data.camera={scale:0.2}",
-    "data.render.num_frames=8",
-    "data.render.train_fraction=0.5",
-    "data.render.workers=0",
-    "data.render.write_depth=false",
-    "data.batch_size=2",
-    "data.num_workers=0",
-    "data.num_points=200",
-]
+DATA = can_data("smoke")
 
 
 @pytest.fixture(scope="module")

@@ -36,6 +36,22 @@ TINY = [
 ]
 
 
+def can_data(name: str, *, frames: int = 8, scale: float = 0.2, points: int = 200) -> list[str]:
+    """Data overrides of a small rendered can dataset (half its frames train), read in the main process."""
+    return [
+        f"data.name={name}",
+        "data.objects=[can]",
+        f"data.camera={{scale:{scale}}}",
+        f"data.render.num_frames={frames}",
+        "data.render.train_fraction=0.5",
+        "data.render.workers=0",
+        "data.render.write_depth=false",
+        "data.batch_size=2",
+        "data.num_workers=0",
+        f"data.num_points={points}",
+    ]
+
+
 def compose(config: str, overrides: list[str]):
     """Compose ``pppkit/conf/<config>.yaml`` with overrides (what ``hydra.main`` would build)."""
     from hydra import compose as hydra_compose
