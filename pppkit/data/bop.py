@@ -307,7 +307,7 @@ def load_bop_targets(path: str | Path) -> list[dict[str, int]]:
 
 
 def bop_split(
-    root: str | Path, train_split: str = "train", test_split: str = "test", targets: str | None = BOP_TARGETS
+    root: str | Path, train_split: str = "train", test_split: str = "test", targets_file: str | None = BOP_TARGETS
 ) -> dict[str, Any]:
     """The training and test images of a BOP dataset, in the form of ``split.json`` (:func:`~pppkit.data.load_split`).
 
@@ -317,7 +317,7 @@ def bop_split(
         root: the BOP dataset (``<split>/<scene_id:06d>/scene_gt.json``).
         train_split: the folder of the training scenes (every image of ``scene_gt.json``).
         test_split: the folder of the test scenes.
-        targets: the targets file under ``root`` that picks the test images (``None`` or absent:
+        targets_file: the targets file under ``root`` that picks the test images (``None`` or absent:
             every image of ``test_split``).
 
     Returns:
@@ -334,13 +334,15 @@ def bop_split(
         if not scenes:
             raise FileNotFoundError(f"{root / folder}: no BOP scenes (<scene_id:06d>/scene_gt.json) in the {key} split")
         out[key] = {f"{folder}/{p.name}": sorted(load_scene_gt(p / "scene_gt.json", unit="mm")) for p in scenes}
-    if targets is not None and (root / targets).is_file():
+    if targets_file is not None and (root / targets_file).is_file():
         picked: dict[str, set[int]] = {}
         held = {name: set(ids) for name, ids in out["test"].items()}
-        for t in load_bop_targets(root / targets):
+        for t in load_bop_targets(root / targets_file):
             name = f"{test_split}/{t['scene_id']:06d}"
             if t["im_id"] not in held.get(name, ()):
-                raise ValueError(f"{root / targets}: scene {t['scene_id']} image {t['im_id']} is not in {root / name}")
+                raise ValueError(
+                    f"{root / targets_file}: scene {t['scene_id']} image {t['im_id']} is not in {root / name}"
+                )
             picked.setdefault(name, set()).add(t["im_id"])
         out["test"] = {name: sorted(ids) for name, ids in sorted(picked.items())}
     return out

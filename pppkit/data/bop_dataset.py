@@ -35,11 +35,11 @@ class BopPolarDataset(PolarPoseDataset):
         root: the BOP dataset folder.
         split: ``"train"`` (every image of ``train_split``, less the validation frames), ``"val"``
             (those frames: :func:`~pppkit.data.splits.with_validation` with ``val_fraction``),
-            ``"test"`` (the images of ``targets`` in ``test_split``), or a mapping scene folder
+            ``"test"`` (the images of ``targets_file`` in ``test_split``), or a mapping scene folder
             (``"test/000001"``) -> image ids.
         objects: object names (``models_info``'s ``name``) or ids to keep (default: all).
         train_split / test_split: the split folders of the training and test scenes.
-        targets: the targets file under ``root``: in ``test_split`` only its instances are
+        targets_file: the targets file under ``root``: in ``test_split`` only its instances are
             samples (``None`` or absent: every instance).
         val_fraction: of the training images, for ``split="val"``.
         etas: one refractive index for every object, or a mapping name -> η (default: ``models_info``'s
@@ -58,7 +58,7 @@ class BopPolarDataset(PolarPoseDataset):
         *,
         train_split: str = "train",
         test_split: str = "test",
-        targets: str | None = BOP_TARGETS,
+        targets_file: str | None = BOP_TARGETS,
         val_fraction: float = 0.1,
         etas: float | Mapping[str, float] | None = None,
         **kwargs: Any,
@@ -67,7 +67,7 @@ class BopPolarDataset(PolarPoseDataset):
         self._test_split = str(test_split)
         self._keep_objects = None if objects is None else {str(o) for o in objects}
         self._infos = load_models_info(Path(kwargs.get("models_root") or root / "models") / "models_info.json")
-        path = None if targets is None else root / targets
+        path = None if targets_file is None else root / targets_file
         self._targets = (
             {(t["scene_id"], t["im_id"], t["obj_id"]) for t in load_bop_targets(path)}
             if path is not None and path.is_file()
@@ -79,7 +79,7 @@ class BopPolarDataset(PolarPoseDataset):
                 raise ValueError(
                     f"split must be 'train', 'val', 'test' or a mapping scene folder -> ids, got {split!r}"
                 )
-            split = with_validation(bop_split(root, train_split, test_split, targets), val_fraction)[split]
+            split = with_validation(bop_split(root, train_split, test_split, targets_file), val_fraction)[split]
         if isinstance(etas, (int, float)):  # one index for every object
             etas = {self._object_name("", i, info): float(etas) for i, info in self._infos.items()}
         super().__init__(root, split, None, scene_gt_unit="mm", etas=etas, **kwargs)

@@ -72,7 +72,7 @@ class PolarDataModule(LightningDataModule):
         layout: ``"pppkit"`` (``root/split.json``, one folder per object) or ``"bop"`` (a BOP
             dataset read by :class:`~pppkit.data.BopPolarDataset`: several objects per frame, mm).
         bop: with ``layout="bop"``, :func:`~pppkit.data.bop_split`'s ``train_split``,
-            ``test_split`` and ``targets``.
+            ``test_split`` and ``targets_file``.
         extra_train_frames: train also on the first this many extra training frames of each
             object (``split.json``'s ``"extra_train"``, rendered by
             :func:`~pppkit.data.write_dataset` with ``extra_train_frames``); validation and test

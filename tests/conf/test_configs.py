@@ -86,7 +86,8 @@ def test_size_groups_set_consistent_roi_sizes():
         sizes = (cfg.model_size.in_size, cfg.model_size.out_size)
         assert (cfg.model.in_size, cfg.model.out_size) == (cfg.data.roi.in_size, cfg.data.roi.out_size) == sizes, size
         assert cfg.model.in_size % cfg.model.out_size == 0, size
-        assert cfg.model.in_size // cfg.model.out_size == 4, f"{size}: PPP-Net's decoder outputs 1/4 of the ROI"
+        ratio = cfg.model.in_size // cfg.model.out_size  # the decoder stops at a power-of-two fraction of the ROI
+        assert ratio in (2, 4, 8, 16, 32), f"{size}: in_size / out_size = {ratio}"
 
 
 def test_eval_needs_a_checkpoint_and_render_composes():

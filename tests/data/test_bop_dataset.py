@@ -83,7 +83,7 @@ def test_reads_every_instance_with_bop_scene_ids(multi):
     # the targets file picks the test instances; objects= keeps some of them
     (out / "only_cup.json").write_text(json.dumps([t for t in targets if t["obj_id"] == CUP]))
     assert {
-        f["obj_id"] for f in BopPolarDataset(out, "test", targets="only_cup.json", in_size=32, out_size=8).frames
+        f["obj_id"] for f in BopPolarDataset(out, "test", targets_file="only_cup.json", in_size=32, out_size=8).frames
     } == {CUP}
     assert {f["obj_id"] for f in BopPolarDataset(out, "test", ["can"], in_size=32, out_size=8).frames} == {CAN}
 
@@ -127,7 +127,7 @@ def test_bop_errors(multi, tmp_path):
     _, out = multi
     (tmp_path / "bad.json").write_text(json.dumps([{"scene_id": CUP, "im_id": 999, "obj_id": CUP, "inst_count": 1}]))
     with pytest.raises(ValueError, match="image 999 is not in"):
-        bop_split(out, targets=str(tmp_path / "bad.json"))
+        bop_split(out, targets_file=str(tmp_path / "bad.json"))
     with pytest.raises(FileNotFoundError, match="no BOP scenes"):
         bop_split(out, train_split="train_pbr")
     with pytest.raises(ValueError, match="split must be"):

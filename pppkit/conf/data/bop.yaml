@@ -12,5 +12,5 @@ layout: bop
 bop:
   train_split: train           # the folder of the training scenes (e.g. train_real, train_pbr)
   test_split: test             # the folder of the test scenes
-  targets: test_targets_bop19.json   # under root: the test instances (null: every instance of test_split)
+  targets_file: test_targets_bop19.json   # under root: the test instances (null: every instance of test_split)
 objects: null                  # object names (models_info "name") or ids to keep (null = all)
