@@ -39,6 +39,8 @@ FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p", "--out", "--steps", "--thr
 OVERRIDE = re.compile(r"^(~[A-Za-z_][\w./@-]*(=.*)?|\+{0,2}[A-Za-z_][\w./@-]*=.*)$")
 # placeholders of the docs that name a user's own folder: what they stand for in this test
 USER_CONF = "file:///abs/path/to/my_conf"
+# the example's config folder as the docs write it (run from the repository root)
+EXAMPLE_CONF = ("file://$PWD/examples/own_model/conf", (ROOT / "examples" / "own_model" / "conf").as_uri())
 
 
 def _scripts() -> list[str]:
@@ -158,7 +160,7 @@ def user_conf(tmp_path_factory):
     ("config", "overrides"), list(JOBS), ids=[f"{c}:{v[0].split(' ')[0]}" for (c, _), v in JOBS.items()]
 )
 def test_command_line_composes(config, overrides, user_conf):
-    job = [o.replace(USER_CONF, user_conf.as_uri()) for o in overrides]
+    job = [o.replace(USER_CONF, user_conf.as_uri()).replace(*EXAMPLE_CONF) for o in overrides]
     with initialize_config_module("pppkit.conf", version_base="1.3"):
         try:
             compose(config, job)

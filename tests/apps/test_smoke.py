@@ -87,6 +87,19 @@ def _without_times(metrics):
     return metrics
 
 
+def _assert_same_figures(a, b, path="metrics"):
+    """Equal figures across processes: the keys exactly, numbers to 1e-5 relative (another process may sum a
+    convolution in another order: the last bits of a float differ, the figures do not)."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), (path, sorted(set(a) ^ set(b)))
+        for k in a:
+            _assert_same_figures(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert b == pytest.approx(a, rel=1e-5, abs=1e-9, nan_ok=True), path
+    else:
+        assert a == b, path
+
+
 def test_eval_on_a_checkpoint_is_deterministic(trained):
     root, data, out = trained
     cfg = compose("eval", [*data, f"ckpt={out.best_ckpt}", "eval.overlays=0", "eval.sheet=0", "data.num_workers=0"])
@@ -183,7 +196,7 @@ def test_eval_command_line_on_a_run_needs_no_data_overrides(trained, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["info"]["num_rois"] == _test_frames(root)  # the smoke run's test split, not the default dataset
-    assert _without_times(report["metrics"]) == _without_times(out.eval.report["metrics"])
+    _assert_same_figures(_without_times(report["metrics"]), _without_times(out.eval.report["metrics"]))
 
 
 def test_report_embeds_its_pictures_with_relative_links(trained):

@@ -21,6 +21,7 @@ EXPECTED_MODEL = {  # experiment -> (the composition's branches, whether it pred
     "ablation_polar_rgb": (["polar"], False),
     "ablation_polar_rgb_normals": (["polar"], True),
     "ablation_concat": (["joint"], True),
+    "smoke": (["polar", "physical"], True),
 }
 
 
