@@ -71,22 +71,24 @@ def with_defaults(cfg: Mapping[str, Any] | None, defaults: Mapping[str, Any]) ->
     return cfg
 
 
-def config_targets(cfg: Any, path: str = "") -> Iterator[tuple[str, str]]:
+def _nodes(cfg: Any, path: str = "") -> Iterator[tuple[str, Any]]:
+    """Every ``(key path, node)`` of a nested config, the node itself first, depth first."""
+    yield path, cfg
+    items = cfg.items() if isinstance(cfg, Mapping) else enumerate(cfg) if isinstance(cfg, (list, tuple)) else ()
+    for key, value in items:
+        yield from _nodes(value, f"{path}.{key}" if path else str(key))
+
+
+def config_targets(cfg: Any) -> Iterator[tuple[str, str]]:
     """Every ``(key path, _target_)`` in a nested config, depth first.
 
     Example:
         >>> list(config_targets({"_target_": "a.B", "enc": {"x": {"_target_": "c.D"}}, "l": [{"_target_": "e.F"}]}))
         [('', 'a.B'), ('enc.x', 'c.D'), ('l.0', 'e.F')]
     """
-    if isinstance(cfg, Mapping):
-        if "_target_" in cfg:
-            yield path, str(cfg["_target_"])
-        for key, value in cfg.items():
-            if key != "_target_":
-                yield from config_targets(value, f"{path}.{key}" if path else str(key))
-    elif isinstance(cfg, (list, tuple)):
-        for i, value in enumerate(cfg):
-            yield from config_targets(value, f"{path}.{i}" if path else str(i))
+    return (
+        (path, str(node["_target_"])) for path, node in _nodes(cfg) if isinstance(node, Mapping) and "_target_" in node
+    )
 
 
 class UntrustedTargetError(ValueError):
@@ -95,17 +97,6 @@ class UntrustedTargetError(ValueError):
 
 def _is_trusted(target: str, trust: Sequence[str]) -> bool:
     return any(target == prefix or target.startswith(prefix + ".") for prefix in (*BUILTIN_TRUST, *trust))
-
-
-def _interpolations(cfg: Any, path: str = "") -> Iterator[str]:
-    if isinstance(cfg, Mapping):
-        for key, value in cfg.items():
-            yield from _interpolations(value, f"{path}.{key}" if path else str(key))
-    elif isinstance(cfg, (list, tuple)):
-        for i, value in enumerate(cfg):
-            yield from _interpolations(value, f"{path}.{i}" if path else str(i))
-    elif isinstance(cfg, str) and "${" in cfg:
-        yield path
 
 
 def _trust_names(trust: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -152,7 +143,7 @@ def instantiate_trusted(
     names = _trust_names(trust)
     if not isinstance(cfg, Mapping) or "_target_" not in cfg:
         raise ValueError(f"{source}: expected a config mapping with a _target_, got {type(cfg).__name__}")
-    interpolated = list(_interpolations(cfg))
+    interpolated = [path for path, node in _nodes(cfg) if isinstance(node, str) and "${" in node]
     if interpolated:
         raise ValueError(f"{source}: a stored config must be plain data; interpolations at {', '.join(interpolated)}")
     for path, target in config_targets(cfg):
