@@ -99,6 +99,7 @@ def default_path() -> dict[str, Any]:
         "channels_last": bool(compose("train").model.channels_last),
         "optim": optim,
         "cache_bytes": inspect.signature(PolarDataModule).parameters["cache_bytes"].default,
+        "prefetch_batches": inspect.signature(PolarDataModule).parameters["prefetch_batches"].default,
     }
 
 
@@ -108,6 +109,7 @@ def fp32_path() -> dict[str, Any]:
         "channels_last": False,
         "optim": {"_target_": "torch.optim.Adam", "lr": 1e-4},
         "cache_bytes": 0,
+        "prefetch_batches": 0,
     }
 
 
@@ -116,11 +118,13 @@ def paths(worker: bool = False) -> dict[str, dict[str, Any]]:
     default = default_path()
     out = {"fp32_eager": fp32_path(), "default": default, "compiled": {**default, "compile": True}}
     if worker:
-        out["compiled_worker"] = {**default, "compile": True, "workers": 1}
+        out["compiled_worker"] = {**default, "compile": True, "workers": 1, "prefetch_batches": 0}
     return out
 
 
-BLOCK, SKIP = 4, 2  # steps per turn of a path, and untimed ones at its start (a worker prefetches 2 batches)
+# steps per turn of a path, and untimed ones at its start: a prefetching thread holds up to 3 batches
+# (2 queued, 1 waiting to be), a worker 2, all prepared while the other paths ran
+BLOCK, SKIP = 7, 3
 
 
 PARITY_OPTIM = {"_target_": "torch.optim.AdamW", "lr": 2e-3, "weight_decay": 1e-2}
@@ -167,7 +171,9 @@ def forever(dm: PolarDataModule) -> Iterator[Batch]:
         yield from dm.train_dataloader()
 
 
-def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int, workers: int = 0) -> PolarDataModule:
+def data_module(
+    root: str, size: Mapping[str, Any], batch: int, cache_bytes: int, workers: int = 0, prefetch: int = 0
+) -> PolarDataModule:
     dm = PolarDataModule(
         root,
         ["can"],
@@ -177,6 +183,7 @@ def data_module(root: str, size: Mapping[str, Any], batch: int, cache_bytes: int
         pin_memory=False,
         cache_bytes=cache_bytes,
         persistent_workers=workers > 0,
+        prefetch_batches=prefetch,
     )
     dm.setup("fit")
     return dm
@@ -207,7 +214,9 @@ def throughput(
     specs = paths(worker)
     trainers = {p: Trainer(size, spec) for p, spec in specs.items()}
     loaders = {
-        p: forever(data_module(root, size, batch, spec["cache_bytes"], spec.get("workers", 0)))
+        p: forever(
+            data_module(root, size, batch, spec["cache_bytes"], spec.get("workers", 0), spec["prefetch_batches"])
+        )
         for p, spec in specs.items()
     }
     batches_per_epoch = len(data_module(root, size, batch, 0).train_dataloader())

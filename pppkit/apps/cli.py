@@ -37,7 +37,7 @@ def _run_dir() -> Path:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="train")
-@exit_on_user_error
+@exit_on_user_error(command="pppkit-train")
 @quiet_unless_verbose
 def train(cfg: DictConfig) -> float | None:
     """Train PPP-Net (``conf/train.yaml``); returns the best monitored metric (for sweepers)."""
@@ -54,7 +54,7 @@ def train(cfg: DictConfig) -> float | None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="eval")
-@exit_on_user_error
+@exit_on_user_error(command="pppkit-eval")
 @quiet_unless_verbose
 def evaluate(cfg: DictConfig) -> float | None:
     """Evaluate a checkpoint (``conf/eval.yaml``); returns the primary solver's mean ADD(-S) recall at 0.1 d."""
@@ -73,7 +73,7 @@ def evaluate(cfg: DictConfig) -> float | None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="render")
-@exit_on_user_error
+@exit_on_user_error(command="pppkit-render")
 @quiet_unless_verbose
 def render(cfg: DictConfig) -> None:
     """Render a simulated dataset in the on-disk layout (``conf/render.yaml``)."""
@@ -83,7 +83,7 @@ def render(cfg: DictConfig) -> None:
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="export")
-@exit_on_user_error
+@exit_on_user_error(command="pppkit-export")
 @quiet_unless_verbose
 def export(cfg: DictConfig) -> None:
     """Export a checkpoint as ONNX / ``torch.export`` graphs (``conf/export.yaml``)."""

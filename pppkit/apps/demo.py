@@ -21,10 +21,12 @@ import argparse
 import json
 import os
 import time
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from pppkit.apps.errors import exit_on_user_error
+from pppkit.apps.verbosity import set_verbosity
 
 __all__ = ["comparison_table", "main", "run_demo"]
 
@@ -230,6 +232,7 @@ def run_demo(
     return summary
 
 
+@exit_on_user_error(command="pppkit-demo")
 def main(argv: Sequence[str] | None = None) -> None:
     """Console entry point ``pppkit-demo`` (= ``python -m pppkit.apps.demo`` = ``make demo``)."""
     parser = argparse.ArgumentParser(
@@ -238,10 +241,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--out", default="outputs/demo", help="output folder (default: outputs/demo)")
     parser.add_argument("--steps", type=int, default=None, help="optimisation steps (default: experiment/demo.yaml)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: every core)")
+    parser.add_argument("--verbose", action="store_true", help="third-party INFO logging and warnings too")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. data.objects=[cup] optim.lr=5e-4")
     args = parser.parse_args(argv)
-    # a deprecation inside Lightning's own pytree helper, printed once per fit: noise for demo users
-    warnings.filterwarnings("ignore", message=".*LeafSpec.*")
+    set_verbosity(args.verbose)
     run_demo(args.out, args.overrides, args.steps, args.threads)
 
 

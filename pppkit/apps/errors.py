@@ -27,24 +27,30 @@ F = TypeVar("F", bound=Callable[..., Any])
 EXIT_USER_ERROR = 2
 
 
-def command_name() -> str:
-    """The command being run (``pppkit-train``, ...; ``pppkit-train`` outside a pppkit command)."""
+def command_name(default: str = "pppkit-train") -> str:
+    """The command being run (``pppkit-train``, ...; ``default`` outside a pppkit command, e.g. ``python -m``)."""
     name = Path(sys.argv[0]).name if sys.argv else ""
-    return name if name.startswith("pppkit-") else "pppkit-train"
+    return name if name.startswith("pppkit-") else default
 
 
-def missing_value_message(key: str) -> str:
-    """What to say about a mandatory config value left unset.
+def missing_value_message(key: str, command: str | None = None) -> str:
+    """What to say about a mandatory config value left unset (``command``: default :func:`command_name`).
 
     Example:
         >>> missing_value_message("ckpt").split(":")[0]
         'ckpt is required'
     """
-    return f"{key} is required: {command_name()} {key}=..."
+    return f"{key} is required: {command or command_name()} {key}=..."
 
 
-def exit_on_user_error(main: F) -> F:
-    """Wrap a CLI task function: a user error prints ``<command>: error: <message>`` on stderr and exits 2."""
+def exit_on_user_error(main: F | None = None, *, command: str = "pppkit-train") -> Any:
+    """Wrap a CLI entry: a user error prints ``<command>: error: <message>`` on stderr and exits 2.
+
+    Use it bare (``@exit_on_user_error``) or with the name the command has when it is not run
+    under its console-script name (``@exit_on_user_error(command="pppkit-demo")`` for ``python -m``).
+    """
+    if main is None:
+        return functools.partial(exit_on_user_error, command=command)
 
     @functools.wraps(main)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -53,8 +59,9 @@ def exit_on_user_error(main: F) -> F:
         except (UserError, MissingMandatoryValue, FileNotFoundError) as err:
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
-            message = missing_value_message(err.full_key) if isinstance(err, MissingMandatoryValue) else str(err)
-            print(f"{command_name()}: error: {message}", file=sys.stderr)
+            name = command_name(command)
+            message = missing_value_message(err.full_key, name) if isinstance(err, MissingMandatoryValue) else str(err)
+            print(f"{name}: error: {message}", file=sys.stderr)
             sys.exit(EXIT_USER_ERROR)
 
-    return wrapper  # type: ignore[return-value]
+    return wrapper

@@ -63,6 +63,7 @@ from .fingerprint import (
     select_objects,
 )
 from .layout import decode_nocs, decode_normals, encode_nocs, encode_normals, read_image
+from .prefetch import PrefetchLoader
 from .samples import SAMPLE_KEYS, ObjectMeta, make_sample
 from .sampling import EpochSampler, seed_from
 from .splits import EXTRA_TRAIN_START, extra_train_ids, load_split, make_split, with_extra_train, with_validation
@@ -91,6 +92,7 @@ __all__ = [
     "ObjectModel",
     "PhotometricAugment",
     "PolarDataModule",
+    "PrefetchLoader",
     "PolarPoseDataset",
     "ProceduralTexture",
     "RayHits",

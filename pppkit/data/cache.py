@@ -8,7 +8,8 @@ and never evicted; a frame beyond the budget is read from disk every time. With 
 larger than the budget, this keeps a fixed share cached; an LRU over shuffled epochs would evict
 each frame before its next use and thrash.
 
-The cache lives in the process of the dataset that holds it. With ``DataLoader(num_workers=0)``
+The cache lives in the process of the dataset that holds it; threads of that process (the
+prefetching loader's, one per loader) share it, and :meth:`FrameCache.put` holds a lock. With ``DataLoader(num_workers=0)``
 that is the main process. With workers, every worker has its own copy (its own budget), filled
 by the frames that worker loads; unless the workers are persistent, they and their caches are
 discarded after every epoch.
@@ -16,6 +17,7 @@ discarded after every epoch.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Hashable, Mapping
 
 import numpy as np
@@ -53,6 +55,7 @@ class FrameCache:
         self.hits = 0
         self.misses = 0
         self._store: dict[Hashable, dict[str, np.ndarray]] = {}
+        self._lock = threading.Lock()
 
     def __len__(self) -> int:
         return len(self._store)
@@ -71,13 +74,14 @@ class FrameCache:
 
     def put(self, key: Hashable, arrays: Mapping[str, np.ndarray]) -> bool:
         """Store ``arrays`` under ``key`` if they fit in what is left of the budget; return whether they were stored."""
-        if key in self._store:
-            return True
         size = sum(int(a.nbytes) for a in arrays.values())
-        if self.nbytes + size > self.budget_bytes:
-            return False
-        self._store[key] = {name: _read_only(a) for name, a in arrays.items()}
-        self.nbytes += size
+        with self._lock:  # the check and the update of nbytes together: the budget holds across threads
+            if key in self._store:
+                return True
+            if self.nbytes + size > self.budget_bytes:
+                return False
+            self._store[key] = {name: _read_only(a) for name, a in arrays.items()}
+            self.nbytes += size
         return True
 
     def __repr__(self) -> str:

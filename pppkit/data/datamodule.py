@@ -9,7 +9,6 @@ from typing import Any
 
 import torch
 from lightning.pytorch import LightningDataModule
-from torch.utils.data import DataLoader
 
 from pppkit.geometry import RoiConfig
 from pppkit.sim import Camera
@@ -19,6 +18,7 @@ from .bop import bop_split
 from .bop_dataset import BopPolarDataset
 from .cache import FrameCache
 from .datasets import PolarPoseDataset, SimulatedPolarDataset
+from .prefetch import PrefetchLoader
 from .sampling import EpochSampler
 from .splits import extra_train_ids, load_split, with_extra_train, with_validation
 
@@ -56,6 +56,9 @@ class PolarDataModule(LightningDataModule):
         camera / scene: simulator camera (``Camera`` or mapping; ``scale`` key resamples the default) and
             :class:`~pppkit.sim.SceneConfig` mapping.
         persistent_workers: keep loader workers alive between epochs.
+        prefetch_batches: with ``num_workers=0``, batches a background thread of this process
+            prepares ahead of the step (:class:`~pppkit.data.prefetch.PrefetchLoader`: loading
+            off the critical path without a worker process; 0 = off, the same batches either way).
         test_min_visib_fract: on-disk validation/test instances less visible than this are left out
             (BOP's ``visib_gt_min``, 0.1), so pppkit's recalls count the targets BOP counts.
         etas: the refractive index the priors get (``batch["eta"]``, the objects' ``eta``) instead of
@@ -115,6 +118,7 @@ class PolarDataModule(LightningDataModule):
         layout: str = "pppkit",
         bop: Mapping[str, Any] | None = None,
         extra_train_frames: int = 0,
+        prefetch_batches: int = 2,
     ) -> None:
         super().__init__()
         if layout not in ("pppkit", "bop"):
@@ -168,6 +172,9 @@ class PolarDataModule(LightningDataModule):
         self.camera = Camera.from_any(camera)
         self.scene = dict(scene) if scene is not None else None
         self.persistent_workers = bool(persistent_workers)
+        if isinstance(prefetch_batches, bool) or not isinstance(prefetch_batches, int) or prefetch_batches < 0:
+            raise ValueError(f"prefetch_batches must be an int >= 0 (0 = off), got {prefetch_batches!r}")
+        self.prefetch_batches = prefetch_batches
         self.test_min_visib_fract = float(test_min_visib_fract)
         self.augment = PhotometricAugment.from_any(augment)
         self.val_fraction = float(val_fraction)
@@ -229,12 +236,12 @@ class PolarDataModule(LightningDataModule):
             if name not in self.datasets:
                 self.datasets[name] = self._make(name)
 
-    def _loader(self, name: str) -> DataLoader:
+    def _loader(self, name: str) -> PrefetchLoader:
         if name not in self.datasets:
             self.setup({"train": "fit", "val": "validate", "test": "test"}[name])
         generator = torch.Generator().manual_seed(self.seed + {"train": 0, "val": 1, "test": 2}[name])
         train = name == "train"
-        return DataLoader(
+        return PrefetchLoader(
             self.datasets[name],
             batch_size=self.batch_size if train else self.val_batch_size,
             # training order and augmentation are functions of (seed, epoch): exact on resume
@@ -244,6 +251,7 @@ class PolarDataModule(LightningDataModule):
             generator=generator,
             drop_last=False,
             persistent_workers=self.persistent_workers and self.num_workers > 0,
+            prefetch_batches=self.prefetch_batches,
         )
 
     def object_info(self) -> list[dict[str, Any]]:
@@ -255,14 +263,14 @@ class PolarDataModule(LightningDataModule):
             metas.update(ds.metas)
         return [m.summary() for m in sorted(metas.values(), key=lambda m: m.obj_id)]
 
-    def train_dataloader(self) -> DataLoader:
+    def train_dataloader(self) -> PrefetchLoader:
         return self._loader("train")
 
-    def val_dataloader(self) -> DataLoader:
+    def val_dataloader(self) -> PrefetchLoader:
         return self._loader("val")
 
-    def test_dataloader(self) -> DataLoader:
+    def test_dataloader(self) -> PrefetchLoader:
         return self._loader("test")
 
-    def predict_dataloader(self) -> DataLoader:
+    def predict_dataloader(self) -> PrefetchLoader:
         return self._loader("test")

@@ -16,7 +16,10 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from pppkit._errors import UserError
 from pppkit.apps.cli import CONFIG_PATH
+from pppkit.apps.errors import exit_on_user_error
+from pppkit.apps.verbosity import quiet_unless_verbose
 from pppkit.study.resolvers import register_resolvers
 
 __all__ = ["main"]
@@ -25,6 +28,8 @@ register_resolvers()  # before hydra.main composes (also in joblib / submitit wo
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="study")
+@exit_on_user_error(command="pppkit-study")
+@quiet_unless_verbose
 def main(cfg: DictConfig) -> float | None:
     """One job of the study's sweep (``run=<name>``), or with ``aggregate_only=true`` the aggregate alone."""
     if cfg.run is not None:
@@ -32,7 +37,7 @@ def main(cfg: DictConfig) -> float | None:
 
         return run_study_job(cfg)
     if not cfg.aggregate_only:
-        raise ValueError(
+        raise UserError(
             "pppkit-study runs its matrix as a Hydra multirun (hydra.mode=MULTIRUN); aggregate_only=true aggregates alone"
         )
     from pppkit.study.outputs import write_study

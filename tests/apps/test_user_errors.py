@@ -57,3 +57,23 @@ def test_the_dataset_errors_are_user_errors():
 
     assert issubclass(DatasetMismatchError, UserError) and issubclass(CheckpointError, UserError)
     assert issubclass(UserError, ValueError)
+
+
+def test_the_demo_and_annotate_exit_2_naming_the_fix(monkeypatch, tmp_path, capsys):
+    from pppkit.apps import annotate, demo
+
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["demo.py"])  # python -m pppkit.apps.demo: not the console-script name
+    with pytest.raises(SystemExit) as exit_info:
+        demo.main(["--out", str(tmp_path / "demo"), "data=layout"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pppkit-demo: error: data.root is required"), err
+    assert not (tmp_path / "demo").exists() or not any((tmp_path / "demo").rglob("*.ckpt"))
+
+    monkeypatch.setattr(sys, "argv", ["pppkit-annotate", "hydra.run.dir=run", "hydra/job_logging=none"])
+    with pytest.raises(SystemExit) as exit_info:
+        annotate.annotate()
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.startswith("pppkit-annotate: error: root is required: pppkit-annotate root=")

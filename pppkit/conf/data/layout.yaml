@@ -28,6 +28,7 @@ num_points: 1000
 val_split: val                 # validation (checkpoint choice) on "val": training frames held out; "test" warns
 val_fraction: 0.1              # share of the training frames for validation (derived when split.json has no "val")
 persistent_workers: true       # with num_workers > 0 the workers (and their frame caches) live across epochs
+prefetch_batches: 2            # with num_workers: 0, batches a thread prepares ahead of the step (0 = off; same batches)
 cache_bytes: 4294967296        # in-memory cache of decoded frames, bytes (4 GiB; 0 = off); per worker: / num_workers
 test_min_visib_fract: 0.1      # BOP visib_gt_min: less visible val/test instances are not evaluated
 augment: null                  # photometric augmentation of training samples, e.g. {gain: [0.7, 1.4],
