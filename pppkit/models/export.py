@@ -37,7 +37,17 @@ __all__ = [
 ]
 
 #: Inputs of :class:`PoseGraph`, in call order.
-INPUT_NAMES: tuple[str, ...] = ("quad", "eta", "coords2d", "extents", "K_roi", "K", "roi_center", "roi_size")
+INPUT_NAMES: tuple[str, ...] = (
+    "quad",
+    "eta",
+    "coords2d",
+    "extents",
+    "K_roi",
+    "K",
+    "roi_center",
+    "roi_size",
+    "interfaces",
+)
 #: Default ONNX opset (the dynamo exporter's lowest well-supported one).
 ONNX_OPSET = 18
 
@@ -84,6 +94,7 @@ class PoseGraph(nn.Module):
         K: Tensor,
         roi_center: Tensor,
         roi_size: Tensor,
+        interfaces: Tensor,
     ) -> tuple[Tensor, ...]:
         """Dense maps and pose of each ROI.
 
@@ -96,13 +107,25 @@ class PoseGraph(nn.Module):
             K: :math:`(B, 3, 3)` intrinsics of the full image.
             roi_center: :math:`(B, 2)` ROI centre (u, v) in full-image pixels.
             roi_size: :math:`(B,)` ROI side in full-image pixels.
+            interfaces: :math:`(B,)` int64 surfaces the light of each ROI's object crossed (the
+                object's facts: 1 for an opaque body, 4 for a thin-walled glass vessel); read by
+                priors with the transmitted model (``PolarPriors(transmitted=True)``).
 
         Returns:
             mask_logits :math:`(B, 1, s, s)`, normals :math:`(B, 3, s, s)` (if predicted), nocs
             :math:`(B, 3, s, s)`, rot6d :math:`(B, 6)`, R_allo :math:`(B, 3, 3)`, site :math:`(B, 3)`,
             R :math:`(B, 3, 3)` and t :math:`(B, 3)` (egocentric, metres); the pose only with a learned PnP head.
         """
-        out = self.net({"quad": quad, "eta": eta, "coords2d": coords2d, "extents": extents, "K_roi": K_roi})
+        out = self.net(
+            {
+                "quad": quad,
+                "eta": eta,
+                "coords2d": coords2d,
+                "extents": extents,
+                "K_roi": K_roi,
+                "interfaces": interfaces,
+            }
+        )
         maps = (out.mask_logits, out.normals, out.nocs) if self.net.predicts_normals else (out.mask_logits, out.nocs)
         if not self.net.predicts_pose:
             return maps
@@ -119,7 +142,7 @@ def example_inputs(net: PoseModel, batch: int = 1, seed: int = 0) -> dict[str, T
         seed: seed of the random quadruplet and ROI placement.
 
     Returns:
-        dict of :data:`INPUT_NAMES` → float32 tensors with leading dim B.
+        dict of :data:`INPUT_NAMES` → tensors with leading dim B (float32; ``interfaces`` int64, all 1).
     """
     if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
         raise ValueError(f"batch must be a positive int, got {batch!r}")
@@ -138,6 +161,7 @@ def example_inputs(net: PoseModel, batch: int = 1, seed: int = 0) -> dict[str, T
         "K": K,
         "roi_center": roi_center,
         "roi_size": roi_size,
+        "interfaces": torch.ones(batch, dtype=torch.int64),
     }
 
 

@@ -198,3 +198,19 @@ def test_export_command_writes_a_program_that_matches(tmp_path, capsys):
     assert (tmp_path / "out" / "pppnet.pt2").is_file()
     assert set(summary["max_abs_diff"]["pt2"]) == set(output_names(net))
     assert max(summary["max_abs_diff"]["pt2"].values()) <= GRAPH_ATOL
+
+
+def test_the_graph_reads_each_rois_interfaces_as_the_model_does():
+    """A glass ROI (4 interfaces) gets the transmitted priors in the exported program, as in eager PyTorch."""
+    torch.manual_seed(0)
+    net = _small_net().eval()
+    inputs = example_inputs(net, batch=2)
+    glass = {**inputs, "interfaces": torch.tensor([1, 4])}
+    program = export_program(net, inputs)
+    with torch.no_grad():
+        got = dict(zip(output_names(net), program.module()(*(glass[k] for k in INPUT_NAMES))))
+        want, opaque = net(glass), net(inputs)
+    torch.testing.assert_close(got["nocs"], want.nocs, atol=GRAPH_ATOL, rtol=0)
+    torch.testing.assert_close(got["nocs"][0], opaque.nocs[0], atol=GRAPH_ATOL, rtol=0)
+    # the second ROI's priors changed, by more than the graph's tolerance (an untrained net: ~7e-4)
+    assert (got["nocs"][1] - opaque.nocs[1]).abs().max() > 3 * GRAPH_ATOL
