@@ -310,7 +310,9 @@ def main() -> None:
     )
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--frames", type=int, default=160, help="frames rendered (half are test frames)")
-    parser.add_argument("--sizes", nargs="+", default=list(SIZES), choices=list(SIZES))
+    parser.add_argument(
+        "--sizes", nargs="*", default=list(SIZES), choices=list(SIZES), help="sizes timed (none: the parity run alone)"
+    )
     parser.add_argument("--parity-steps", type=int, default=300, help="0 skips the accuracy-parity run")
     parser.add_argument("--eval-rois", type=int, default=64)
     parser.add_argument("--threads", type=int, default=2)
