@@ -119,8 +119,8 @@ def test_pppkit_render_exits_nonzero_on_a_changed_camera(run):
     code = "import sys; sys.argv = ['pppkit-render'] + sys.argv[1:]; from pppkit.apps.cli import render; render()"
     args = [*DATA, f"data.root={root}", "data.camera={scale:0.2}", "hydra.run.dir=."]
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120, cwd=base)
-    assert proc.returncode != 0
-    assert (
-        "DatasetMismatchError" in proc.stderr and "camera.width" in proc.stderr and "data.overwrite=true" in proc.stderr
-    )
+    assert proc.returncode == 2, proc.stderr  # a user error: the message, no traceback
+    err = proc.stderr
+    assert err.startswith("pppkit-render: error: ") and "Traceback" not in err, err
+    assert "camera.width" in err and "data.overwrite=true" in err, err
     assert (base / "train_cwd" / "rel_data" / "fingerprint.json").read_bytes() == before
