@@ -7,13 +7,14 @@ a figure from another run or another process is not comparable):
   dataset decoding every PNG each time (``cache_bytes=0``);
 - ``default``: what the configs now train with: ``trainer/cpu.yaml``'s ``precision``
   (``bf16-mixed`` = bfloat16 autocast around forward and loss, as Lightning does), the composed
-  model config's ``channels_last`` (``model/pppnet.yaml``), the demo's optimizer (``optim/adamw.yaml``) and the
-  data module's frame cache (``cache_bytes``, its default budget; PNGs decoded once);
+  model config's ``channels_last`` (``model/pppnet.yaml``), the demo's optimizer (``optim/adamw.yaml``), the
+  data module's frame cache (``cache_bytes``, its default budget; PNGs decoded once) and its prefetching
+  loader (``prefetch_batches``: the next batches prepared in a thread of this process);
 - ``compiled``: the default path with the network and its losses compiled for training
   (:func:`pppkit.models.compile_for_training`); ``compile_s`` is the time its warm-up spent
   beyond its steady step time (inductor's on-disk cache, when warm from an earlier run, shortens it);
-- ``compiled_worker`` (``--worker``): ``compiled`` with loading off the critical path: one persistent DataLoader
-  worker (its own frame cache) prepares the next batches while the main process trains.
+- ``compiled_worker`` (``--worker``): ``compiled`` with a loader process instead of the thread: one
+  persistent DataLoader worker (its own frame cache) prepares the next batches while the main process trains.
 
 A step is forward + ``PPPLitModule.compute_loss`` (PoseLoss + GeometryLoss) + backward +
 optimizer step, batch ``--batch``. Per size (``demo``: the full model of ``experiment=demo``,
@@ -23,7 +24,7 @@ samples/s with data loading included
 (batches from a small dataset rendered into a temporary folder in the on-disk layout, read by
 ``PolarDataModule`` in the main process as the demo does, after one warm-up epoch) and excluded
 (one cached batch), and each path's ratio to fp32 eager (``ratio``). Each path runs blocks of
-``BLOCK`` steps in turn, the first ``SKIP`` of each untimed (batches a worker prefetched while
+``BLOCK`` steps in turn, the first ``SKIP`` of each untimed (batches a thread or a worker prefetched while
 the other paths ran would flatter it), and the medians of the timed steps are reported. At the demo size it also times bfloat16 autocast on the
 cached batch in NCHW and channels-last (``bf16_*``), and whether this CPU has bfloat16
 instructions (``native_bf16``): without them bfloat16 is emulated and slower.
