@@ -57,6 +57,14 @@ class FrameCache:
         self._store: dict[Hashable, dict[str, np.ndarray]] = {}
         self._lock = threading.Lock()
 
+    def __getstate__(self) -> dict[str, object]:
+        # a lock cannot be pickled (ddp_spawn and spawned loader workers pickle the data module)
+        return {k: v for k, v in self.__dict__.items() if k != "_lock"}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
+
     def __len__(self) -> int:
         return len(self._store)
 

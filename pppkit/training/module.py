@@ -10,6 +10,7 @@ import lightning as L
 from torch import Tensor
 
 from pppkit.config import plain, with_defaults
+from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.inference.rois import METHODS, predict_rois
 from pppkit.losses import GeometryLoss, PoseLoss
 from pppkit.metrics import PoseEvaluator
@@ -129,6 +130,25 @@ class PPPLitModule(L.LightningModule):
         self.val_metrics = PoseEvaluator(methods=tuple(hp["pnp"]["methods"]), object_names=names or None)
 
     # ------------------------------------------------------------------ forward / loss
+    @classmethod
+    def from_checkpoint(
+        cls, path: str, trust: str | Sequence[str] | None = (), map_location: str = "cpu"
+    ) -> PPPLitModule:
+        """The module a ``pppkit-train`` checkpoint stores: its model rebuilt (trusted targets only) with its weights.
+
+        Lightning's ``load_from_checkpoint`` would pass the stored model *config* where the
+        module takes a model; this rebuilds the model first
+        (:func:`~pppkit.inference.net_from_checkpoint`, ``trust`` as there) and restores the
+        other hyper-parameters (objects, ROI, optimizer, losses, solvers, ...) as they were.
+
+        Example:
+            >>> module = PPPLitModule.from_checkpoint("outputs/train/<run>/checkpoints/best.ckpt")  # doctest: +SKIP
+        """
+        ckpt = load_checkpoint(path, map_location=map_location)
+        hp = dict(ckpt["hyper_parameters"])
+        net = net_from_checkpoint(ckpt, trust, source=str(path))
+        return cls(model=net, model_config=hp.pop("model"), **hp)
+
     def forward(self, batch: Mapping[str, Tensor], teacher: Tensor | None = None) -> PoseOutput:
         """The model on a batch; ``teacher`` (B,) bool: samples whose head sees the ground-truth maps.
 

@@ -62,8 +62,9 @@ def test_train_and_eval_commands_end_with_a_summary_and_print_lightning_once(tmp
     import re
     from pathlib import Path
 
-    from lit_support import TINY
-    from test_smoke import DATA
+    from lit_support import TINY, can_data
+
+    DATA = can_data("smoke")
 
     train_args = [
         *TINY,
@@ -88,7 +89,7 @@ def test_train_and_eval_commands_end_with_a_summary_and_print_lightning_once(tmp
         assert proc.returncode == 0, proc.stderr[-3000:]
         runs[name] = proc
     train_out = runs["train"].stdout + runs["train"].stderr
-    assert train_out.count("GPU available") == 1, train_out[-3000:]
+    assert train_out.count("GPU available") == 0, train_out[-3000:]  # Lightning's device lines: only with verbose=true
     assert train_out.count("Total params") == 1, train_out[-3000:]  # the model summary, once
     for name, proc in runs.items():
         tail = proc.stdout[proc.stdout.index(f"pppkit-{name}") :]  # the summary closes the output

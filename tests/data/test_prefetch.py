@@ -102,3 +102,13 @@ def test_an_iterator_never_read_draws_no_epoch_from_the_sampler():
     plain.sampler.set_epoch(4)
     assert [b["index"].tolist() for b in prefetched] == [b["index"].tolist() for b in plain]
     assert prefetched.sampler.epoch == plain.sampler.epoch == 5
+
+
+def test_a_data_module_with_its_frame_cache_pickles_for_spawned_processes():
+    import pickle
+
+    from pppkit.data import PolarDataModule
+
+    dm = PolarDataModule(None, ["can"], roi={"in_size": 32, "out_size": 8}, batch_size=2, num_workers=0)
+    clone = pickle.loads(pickle.dumps(dm))  # what ddp_spawn and spawned loader workers do
+    assert clone.cache.budget_bytes == dm.cache.budget_bytes and clone.cache.put("k", {"x": torch.zeros(2).numpy()})

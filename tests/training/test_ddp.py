@@ -41,7 +41,7 @@ def test_ddp_spawn_two_processes_reduce_validation_metrics(tmp_path):
         assert key in ddp, sorted(ddp)
 
     # Single process, same weights (DDP training ended on rank 0's weights, loaded back here)
-    module = PPPLitModule.load_from_checkpoint(out.last_ckpt, map_location="cpu", weights_only=True)
+    module = PPPLitModule.from_checkpoint(out.last_ckpt)
     single = L.Trainer(
         accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_checkpointing=False
     )

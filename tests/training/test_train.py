@@ -12,6 +12,7 @@ from lit_support import TINY, BoxDataModule, compose
 
 from pppkit.apps.train import run_train
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
+from pppkit.training.module import PPPLitModule
 
 EXPERIMENTS = sorted(p.stem for p in (Path(__file__).parents[2] / "pppkit" / "conf" / "experiment").glob("*.yaml"))
 EXPECTED_MODEL = {  # experiment -> (the composition's branches, whether it predicts normals)
@@ -116,6 +117,11 @@ def test_checkpoint_is_plain_and_rebuilds_the_net(tmp_path):
     state = {k[4:]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
     for k, v in net.state_dict().items():
         assert torch.equal(v, state[k])
+    # the whole LightningModule back: the same weights and hyper-parameters
+    module = PPPLitModule.from_checkpoint(out.last_ckpt)
+    assert dict(module.hparams) == hp
+    for k, v in module.state_dict().items():
+        assert torch.equal(v, ckpt["state_dict"][k]), k
 
 
 def test_trainer_start_prints_no_cloud_logger_tip(tmp_path, caplog):
