@@ -21,7 +21,8 @@ SUMMARY_FILE = "summary.md"
 
 
 def _job_dirs(sweep_dir: Path) -> list[Path]:
-    jobs = [p.parent.parent for p in sweep_dir.glob("*/.hydra/overrides.yaml")]
+    # a job's folder is hydra.sweep.subdir: <n>/ for pppkit-train, runs/<name>/ for pppkit-study
+    jobs = [p.parent.parent for p in sweep_dir.rglob(".hydra/overrides.yaml") if p.parent.parent != sweep_dir]
     return sorted(jobs, key=lambda p: (not p.name.isdigit(), int(p.name) if p.name.isdigit() else 0, p.name))
 
 

@@ -11,7 +11,7 @@ from pppkit.apps.sweep import SweepTable, write_sweep_table
 
 
 def _job(sweep, num, overrides, patch=None, ransac=None, rois=12):
-    job = sweep / str(num)
+    job = sweep / str(num)  # num: a job number (pppkit-train) or a path like runs/<name> (pppkit-study)
     (job / ".hydra").mkdir(parents=True)
     (job / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
     if patch is not None:
@@ -46,3 +46,13 @@ def test_train_registers_the_callback_and_it_writes_into_the_sweep_dir(tmp_path,
     assert "| 0 | `seed=1` | 12 | 75.0 | 50.0 |" in (tmp_path / "summary.md").read_text()
     assert str(tmp_path / "summary.md") in capsys.readouterr().out
     assert compose("train", []).seed == 0  # the job config is unchanged by the hydra callback
+
+
+def test_a_studys_jobs_in_their_runs_folder_are_found(tmp_path):
+    """pppkit-study's jobs live in runs/<name>/ (its hydra.sweep.subdir); the study folder's own .hydra is no job."""
+    _job(tmp_path, "runs/fork-base-s0", ["run=fork-base-s0"], patch=0.297, ransac=0.108)
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "overrides.yaml").write_text("- aggregate_only=true\n")
+    text = write_sweep_table(tmp_path).read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "job |" not in line]
+    assert rows == ["| fork-base-s0 | `run=fork-base-s0` | 12 | 29.7 | 10.8 |"]

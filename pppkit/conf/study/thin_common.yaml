@@ -1,6 +1,7 @@
-# What thin and thin_glass share (not a study of its own): the recipe `thin_drivers` chooses, the
-# same for every variant and object (equal steps). The candidate below: coverage targets, 32x32
-# maps, ~1,320 frames fitted per object; edit it to what the drivers' table shows. The data is
+# What thin and thin_glass share (not a study of its own): the recipe `thin_drivers` chose, the
+# same for every variant and object (equal steps): coverage targets, 32x32 maps (ROI 64 -> 32) and
+# ~1,320 frames fitted per object, its `maps32_more` run (fork, seed 0: Patch-PnP 39.4 %,
+# RANSAC-PnP 25.8 %, both the best of the five drivers; docs/results.md). The data is
 # simulator.yaml's (`study_cpu`, the dataset of `core`): the extra frames only train, so the test
 # frames are core's.
 defaults:
