@@ -141,8 +141,10 @@ class PPPLitModule(L.LightningModule):
         (:func:`~pppkit.inference.net_from_checkpoint`, ``trust`` as there) and restores the
         other hyper-parameters (objects, ROI, optimizer, losses, solvers, ...) as they were.
 
-        Example:
-            >>> module = PPPLitModule.from_checkpoint("outputs/train/<run>/checkpoints/best.ckpt")  # doctest: +SKIP
+        Example::
+
+            module = PPPLitModule.from_checkpoint("outputs/train/<run>/checkpoints/best.ckpt")
+            lightning.Trainer(accelerator="cpu").validate(module, datamodule=dm)
         """
         ckpt = load_checkpoint(path, map_location=map_location)
         hp = dict(ckpt["hyper_parameters"])
