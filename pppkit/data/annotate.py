@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 
 from pppkit._units import metres_per_unit
 from pppkit.io import load_scene_camera, load_scene_gt, save_scene_gt_info
+from pppkit.io.atomic import atomic_path
 from pppkit.sim import Body, Camera, MeshIntersector, cast_into_image, nearest_surface, pixel_box, pixel_rays
 
 from .layout import (
@@ -445,9 +446,8 @@ def annotate_dataset(
     for scene, gt, _cams in plans:
         infos = {im_id: _read_record(scene, im_id)["info"] for im_id in sorted(gt)}
         instances_total += sum(len(v) for v in infos.values())
-        tmp = scene / ".scene_gt_info.json.tmp"
-        save_scene_gt_info(tmp, infos)
-        tmp.replace(scene / "scene_gt_info.json")
+        with atomic_path(scene / "scene_gt_info.json") as tmp:
+            save_scene_gt_info(tmp, infos)
     return {
         "root": str(root),
         "scenes": [str(s.relative_to(root)) for s, _, _ in plans],

@@ -24,13 +24,14 @@ root/
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
+
+from pppkit.io.atomic import atomic_path
 
 __all__ = [
     "ANGLE_SUFFIXES",
@@ -93,17 +94,15 @@ def read_image(path: str | Path) -> np.ndarray:
 
 def write_png(path: Path, img: np.ndarray, params: Sequence[int] = ()) -> None:
     """Write atomically (temp file + rename); ``img`` gray ``(H, W)`` or ``(H, W, 3)`` in OpenCV's BGR order."""
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), img, list(params)):
-        raise OSError(f"{path}: cannot write image")
-    os.replace(tmp, path)
+    with atomic_path(path, ".tmp.png") as tmp:
+        if not cv2.imwrite(str(tmp), img, list(params)):
+            raise OSError(f"{path}: cannot write image")
 
 
 def write_json_atomic(path: Path, data: Any, indent: int | None = None) -> None:
     """Write ``data`` as JSON atomically (temp file + rename)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=indent))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=indent))
 
 
 def _quantise_hwc(

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-import os
 import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import fields
@@ -27,6 +26,7 @@ from pppkit.io import (
     save_scene_gt,
     save_scene_gt_info,
 )
+from pppkit.io.atomic import atomic_path
 from pppkit.sim import Camera, Frame, ObjectModel, SceneConfig, get_object, render_frame, resolve_objects
 
 from .fingerprint import (
@@ -186,9 +186,8 @@ def _finalise_folder(folder: Path, im_ids: Sequence[int]) -> None:
         ("scene_camera.json", save_scene_camera, cam),
         ("scene_gt_info.json", save_scene_gt_info, info),
     ):
-        tmp = folder / f".{name}.tmp"
-        saver(tmp, data)
-        os.replace(tmp, folder / name)
+        with atomic_path(folder / name) as tmp:
+            saver(tmp, data)
 
 
 def _write_models(root: Path, objects: list[ObjectModel]) -> None:
@@ -202,9 +201,8 @@ def _write_models(root: Path, objects: list[ObjectModel]) -> None:
         if not path.is_file():
             mesh_mm = obj.mesh.copy()
             mesh_mm.apply_scale(1000.0)
-            tmp = models / f".obj_{obj.obj_id:06d}.tmp.ply"
-            mesh_mm.export(tmp)
-            os.replace(tmp, path)
+            with atomic_path(path, ".tmp.ply") as tmp:
+                mesh_mm.export(tmp)
         m = obj.material
         material = {f.name: getattr(m, f.name) for f in fields(m)}
         ior = m.render_ior
@@ -216,9 +214,8 @@ def _write_models(root: Path, objects: list[ObjectModel]) -> None:
             "interfaces": obj.interfaces,
             "material": material,
         }
-    tmp = models / ".models_info.json.tmp"
-    save_models_info(tmp, infos)
-    os.replace(tmp, models / "models_info.json")
+    with atomic_path(models / "models_info.json") as tmp:
+        save_models_info(tmp, infos)
 
 
 def _rendered_parts(root: Path) -> list[Path]:
