@@ -26,7 +26,7 @@ from pppkit.io import (
     save_scene_gt,
     save_scene_gt_info,
 )
-from pppkit.io.atomic import atomic_path
+from pppkit.io.atomic import atomic_path, remove_stale_temporaries
 from pppkit.sim import Camera, Frame, ObjectModel, SceneConfig, get_object, render_frame, resolve_objects
 
 from .fingerprint import (
@@ -193,6 +193,7 @@ def _finalise_folder(folder: Path, im_ids: Sequence[int]) -> None:
 def _write_models(root: Path, objects: list[ObjectModel]) -> None:
     models = root / "models"
     models.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(models)
     # keep the entries of objects rendered into this root by earlier calls
     existing = models / "models_info.json"
     infos = dict(load_models_info(existing)) if existing.is_file() else {}
@@ -362,6 +363,7 @@ def write_dataset(
     _claim_root(
         root, render_fingerprint(objs, camera, config, seed, train_fraction, val_fraction, write_depth), overwrite
     )
+    remove_stale_temporaries(root)
     names = {o.name for o in objs}
     _write_models(root, objs + [get_object(n) for n in dict.fromkeys(config.companions) if n not in names])
     stored_split = load_split(root) if (root / "split.json").is_file() else {}
@@ -373,6 +375,8 @@ def write_dataset(
         folder = root / obj.name
         for sub in FRAME_DIRS:
             (folder / sub).mkdir(parents=True, exist_ok=True)
+            remove_stale_temporaries(folder / sub)  # of a render killed mid-write
+        remove_stale_temporaries(folder)
         for im_id in [*range(num_frames), *extra[obj.name]]:
             if _frame_done(folder, im_id):
                 skipped += 1

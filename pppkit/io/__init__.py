@@ -1,6 +1,6 @@
 """BOP file formats: ``models_info.json``, ``scene_gt/camera/gt_info.json``, results CSV and detections JSON (mm on disk, m in memory)."""
 
-from .atomic import atomic_path
+from .atomic import atomic_path, remove_stale_temporaries
 from .detections import best_detection, load_bop_detections, save_bop_detections
 from .models_info import load_models_info, save_models_info
 from .results import bop_dataset_name, bop_results_filename, bop_rows, read_bop_results, write_bop_results
@@ -15,6 +15,7 @@ from .scene import (
 
 __all__ = [
     "atomic_path",
+    "remove_stale_temporaries",
     "best_detection",
     "bop_dataset_name",
     "bop_results_filename",

@@ -39,3 +39,21 @@ def test_a_failed_write_leaves_the_target_and_no_temporary_file(tmp_path):
         tmp.write_text("half")
         raise RuntimeError("disk full")
     assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["a.json"]
+
+
+def test_stale_temporaries_of_dead_writers_are_removed_and_live_ones_kept(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from pppkit.io import remove_stale_temporaries
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead_pid = int(dead.stdout)  # that process has exited
+    stale = tmp_path / f".000001_0.png.{dead_pid}-0123456789ab.tmp.png"
+    live = tmp_path / f".scene_gt.json.{os.getpid()}-0123456789ab.tmp"
+    other = tmp_path / ".notes.tmp"  # not one of atomic_path's names
+    for p in (stale, live, other):
+        p.write_text("x")
+    assert remove_stale_temporaries(tmp_path) == [stale]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, other.name])
