@@ -15,7 +15,7 @@ Subpackages (dependencies flow downwards only):
 - :mod:`pppkit.study` — a matrix of training runs through Hydra multirun, aggregated.
 """
 
-from pppkit._errors import UserError
+from pppkit._errors import MissingFileError, UserError
 
 __version__ = "0.1.0"
-__all__ = ["UserError", "__version__"]
+__all__ = ["MissingFileError", "UserError", "__version__"]

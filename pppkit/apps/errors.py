@@ -4,8 +4,9 @@
 otherwise print a traceback and exit 1). A user error is a :class:`pppkit.UserError` (its
 subclasses :class:`~pppkit.data.DatasetMismatchError` and :class:`~pppkit.inference.CheckpointError`
 included), a mandatory config value left unset (``???``: the message names the override), or
-a file named on the command line that does not exist (``FileNotFoundError``, whose messages name
-the file). Anything else is a bug and keeps its traceback.
+a file the user named that does not exist (:class:`pppkit.MissingFileError`, a ``UserError``
+whose message names the file). Anything else is a bug and keeps its traceback, a plain
+``FileNotFoundError`` included (a file pppkit itself wrote and lost is not the user's mistake).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ def exit_on_user_error(main: F | None = None, *, command: str = "pppkit-train") 
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return main(*args, **kwargs)
-        except (UserError, MissingMandatoryValue, FileNotFoundError) as err:
+        except (UserError, MissingMandatoryValue) as err:
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
             name = command_name(command)

@@ -33,6 +33,7 @@ import numpy as np
 import trimesh
 from tqdm.auto import tqdm
 
+from pppkit._errors import MissingFileError
 from pppkit._units import metres_per_unit
 from pppkit.io import load_scene_camera, load_scene_gt, save_scene_gt_info
 from pppkit.io.atomic import atomic_path
@@ -95,7 +96,7 @@ class AnnotationModel:
         """Load ``path`` (any mesh trimesh reads) in ``unit`` (BOP: ``"mm"``), keeping its frame."""
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"{path}: model mesh of object {obj_id} not found")
+            raise MissingFileError(f"{path}: model mesh of object {obj_id} not found")
         mesh = trimesh.load(path, force="mesh")
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise ValueError(f"{path}: no triangles found")
@@ -299,7 +300,7 @@ def _image_size(scene: Path, im_id: int) -> tuple[int, int]:
                 width, height = struct.unpack(">II", head[16:24])
                 return int(height), int(width)
             return read_image(path).shape[:2]
-    raise FileNotFoundError(
+    raise MissingFileError(
         f"{scene}: no image of frame {im_id} (pol/{im_id:06d}_0.png, rgb/ or gray/) to take the image size from"
     )
 
@@ -345,7 +346,7 @@ def _write_maps(scene: Path, name: str, maps: InstanceMaps) -> None:
 def _read_depth(scene: Path, im_id: int, depth_scale: float) -> np.ndarray:
     path = scene / DEPTH_DIR / f"{im_id:06d}.png"
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: depth map not found (use_depth=true needs depth/ for every frame)")
+        raise MissingFileError(f"{path}: depth map not found (use_depth=true needs depth/ for every frame)")
     raw = read_image(path)
     if raw.ndim != 2:
         raise ValueError(f"{path}: a depth map has one channel, got shape {raw.shape}")
@@ -396,7 +397,7 @@ def annotate_dataset(
         raise ValueError(f"depth_tolerance must be >= 0 metres, got {depth_tolerance}")
     folders = [root / s for s in scenes] if scenes is not None else _scene_folders(root, layout)
     if not folders:
-        raise FileNotFoundError(f"{root}: no scene folders with scene_gt.json for layout={layout!r}")
+        raise MissingFileError(f"{root}: no scene folders with scene_gt.json for layout={layout!r}")
     unit = "m" if layout == "pppkit" else "mm"
     settings = {"use_depth": bool(use_depth), "depth_tolerance": float(depth_tolerance) if use_depth else None}
     plans = []  # (scene, gt, cams) per folder

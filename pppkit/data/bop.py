@@ -36,6 +36,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from pppkit._errors import MissingFileError
 from pppkit.io import (
     load_models_info,
     load_scene_camera,
@@ -62,7 +63,7 @@ def _write_image(path: Path, rgb: np.ndarray) -> None:
 
 def _copy(src: Path, dst: Path) -> None:
     if not src.is_file():
-        raise FileNotFoundError(f"{src}: file not found")
+        raise MissingFileError(f"{src}: file not found")
     dst.parent.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src, dst)
 
@@ -98,7 +99,7 @@ def _copy_frame(folder: Path, im_id: int, scene: Path, count: int) -> list[np.nd
         for kind in (MASK_DIR, MASK_VISIB_DIR, NORMALS_DIR, NOCS_DIR):
             src = _instance_map(folder, kind, im_id, k, count)
             if kind == MASK_VISIB_DIR and not src.is_file():
-                raise FileNotFoundError(
+                raise MissingFileError(
                     f"{src}: no visible mask of instance {k} of image {im_id}; make the maps with pppkit-annotate"
                 )
             if src.is_file():
@@ -332,7 +333,7 @@ def bop_split(
     for key, folder in (("train", train_split), ("test", test_split)):
         scenes = sorted(p.parent for p in (root / folder).glob("*/scene_gt.json"))
         if not scenes:
-            raise FileNotFoundError(f"{root / folder}: no BOP scenes (<scene_id:06d>/scene_gt.json) in the {key} split")
+            raise MissingFileError(f"{root / folder}: no BOP scenes (<scene_id:06d>/scene_gt.json) in the {key} split")
         out[key] = {f"{folder}/{p.name}": sorted(load_scene_gt(p / "scene_gt.json", unit="mm")) for p in scenes}
     if targets_file is not None and (root / targets_file).is_file():
         picked: dict[str, set[int]] = {}

@@ -21,6 +21,7 @@ import torch
 from torch import Tensor
 from torch.utils.data import Dataset, get_worker_info
 
+from pppkit._errors import MissingFileError
 from pppkit.geometry import RoiConfig, clip_window
 from pppkit.io import (
     best_detection,
@@ -238,7 +239,7 @@ class PolarPoseDataset(_RoiDataset):
         )
         self.root = Path(root)
         if not self.root.is_dir():
-            raise FileNotFoundError(f"{self.root}: dataset folder not found")
+            raise MissingFileError(f"{self.root}: dataset folder not found")
         if bbox not in ("gt", "pred"):
             raise ValueError(f"bbox must be 'gt' or 'pred', got {bbox!r}")
         if detections is not None and bbox != "pred":
@@ -253,7 +254,7 @@ class PolarPoseDataset(_RoiDataset):
         infos_path = models_root / "models_info.json"
         names = self._object_names(objects, split_ids)
         if not infos_path.is_file():
-            raise FileNotFoundError(f"{infos_path}: models_info.json not found (needed for extents, symmetries)")
+            raise MissingFileError(f"{infos_path}: models_info.json not found (needed for extents, symmetries)")
         opts = _IndexOptions(
             infos=load_models_info(infos_path),
             infos_path=infos_path,
@@ -301,7 +302,7 @@ class PolarPoseDataset(_RoiDataset):
     ) -> None:
         """Append the instances of one object folder's frames in the split (None: all) to ``frames`` / ``skipped``."""
         if not folder.is_dir():
-            raise FileNotFoundError(f"{folder}: object folder not found")
+            raise MissingFileError(f"{folder}: object folder not found")
         gt = load_scene_gt(folder / "scene_gt.json", unit=opts.scene_gt_unit)
         info = load_scene_gt_info(folder / "scene_gt_info.json")
         cam_path = folder / "scene_camera.json"

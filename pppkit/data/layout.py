@@ -31,6 +31,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from pppkit._errors import MissingFileError
 from pppkit.io.atomic import atomic_path
 
 __all__ = [
@@ -76,7 +77,7 @@ def read_image(path: str | Path) -> np.ndarray:
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: file not found")
+        raise MissingFileError(f"{path}: file not found")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ValueError(f"{path}: cannot decode image (corrupt or not a PNG)")

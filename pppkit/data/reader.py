@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from pppkit._errors import MissingFileError
 from pppkit.io._json import read_json
 from pppkit.sim import OBJECT_MATERIALS, PRIOR_INTERFACES, Material, ObjectModel, object_from_mesh
 
@@ -30,7 +31,7 @@ def load_pred_boxes(folder: Path) -> dict[int, np.ndarray]:
     """Detections of ``folder/pred_bbox.json``: image id -> ``(4,)`` xywh box (the best-scoring one of a list)."""
     path = folder / "pred_bbox.json"
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: pred_bbox.json not found (bbox='pred')")
+        raise MissingFileError(f"{path}: pred_bbox.json not found (bbox='pred')")
     data = read_json(path)
     out = {}
     for key, value in data.items():
@@ -69,7 +70,7 @@ def load_object_meta(
         None,
     )
     if mesh_path is None:
-        raise FileNotFoundError(f"{models_root}/obj_{obj_id:06d}.ply: model mesh not found")
+        raise MissingFileError(f"{models_root}/obj_{obj_id:06d}.ply: model mesh not found")
     name = str(info.get("name", name))
     if etas is not None and name in etas:
         eta = float(etas[name])

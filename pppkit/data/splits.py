@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from pppkit._errors import MissingFileError
 from pppkit.io._json import read_json
 
 from .sampling import seed_from
@@ -203,7 +204,7 @@ def load_split(root: str | Path) -> dict[str, Any]:
     """
     path = Path(root) / "split.json"
     if not path.is_file():
-        raise FileNotFoundError(
+        raise MissingFileError(
             f"{path}: split file not found: {path.parent} is not a dataset in the PPP-Net layout, or one without "
             "split.json (pppkit-render and write_dataset write it; PolarPoseDataset(..., split='all') reads every frame)"
         )

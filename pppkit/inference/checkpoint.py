@@ -10,7 +10,7 @@ from typing import Any
 
 import torch
 
-from pppkit._errors import UserError
+from pppkit._errors import MissingFileError, UserError
 from pppkit.config import instantiate_trusted
 from pppkit.models import PoseModel
 
@@ -54,7 +54,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
+        raise MissingFileError(f"checkpoint not found: {path}")
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, KeyError, ValueError, AttributeError) as err:

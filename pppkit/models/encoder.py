@@ -10,6 +10,8 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
+from pppkit._errors import MissingFileError
+
 __all__ = [
     "RESNET_LAYERS",
     "BasicBlock",
@@ -263,7 +265,7 @@ def read_encoder_weights(path: str | Path) -> dict[str, Tensor]:
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"encoder_weights: no file {path}")
+        raise MissingFileError(f"encoder_weights: no file {path}")
     loaded = torch.load(path, map_location="cpu", weights_only=True)
     if not isinstance(loaded, Mapping) or not all(isinstance(v, Tensor) for v in loaded.values()):
         raise ValueError(

@@ -6,6 +6,7 @@ import csv
 import math
 from pathlib import Path
 
+from pppkit._errors import MissingFileError
 from pppkit.reporting.pictures import save_figure
 
 __all__ = ["plot_learning_curve", "read_metric_series"]
@@ -31,7 +32,7 @@ def read_metric_series(path: str | Path) -> dict[str, list[tuple[int, float]]]:
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: metrics file not found")
+        raise MissingFileError(f"{path}: metrics file not found")
     series: dict[str, list[tuple[int, float]]] = {}
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)

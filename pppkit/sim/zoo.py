@@ -18,6 +18,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.distance import pdist
 
+from pppkit._errors import MissingFileError
 from pppkit._units import metres_per_unit
 
 from .materials import Material
@@ -463,7 +464,7 @@ def object_from_mesh(
     path = Path(path)
     scale = metres_per_unit(unit)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: mesh file not found")
+        raise MissingFileError(f"{path}: mesh file not found")
     try:
         mesh = trimesh.load(path, force="mesh")
     except Exception as err:  # trimesh raises many types on bad files

@@ -77,3 +77,27 @@ def test_the_demo_and_annotate_exit_2_naming_the_fix(monkeypatch, tmp_path, caps
         annotate.annotate()
     assert exit_info.value.code == 2
     assert capsys.readouterr().err.startswith("pppkit-annotate: error: root is required: pppkit-annotate root=")
+
+
+def test_a_missing_file_the_user_named_exits_2_but_a_lost_internal_file_keeps_its_traceback(monkeypatch, capsys):
+    from pppkit import MissingFileError
+    from pppkit.apps.errors import exit_on_user_error
+
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    assert issubclass(MissingFileError, UserError) and issubclass(MissingFileError, FileNotFoundError)
+
+    @exit_on_user_error(command="pppkit-x")
+    def named(path: str) -> None:
+        raise MissingFileError(f"{path}: file not found")
+
+    @exit_on_user_error(command="pppkit-x")
+    def lost(path: str) -> None:
+        open(path)  # a file the tool expected to have written: a bug, not the user's mistake
+
+    with pytest.raises(SystemExit) as exit_info:
+        named("/no/such.json")
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err == "pppkit-x: error: /no/such.json: file not found\n"
+    with pytest.raises(FileNotFoundError) as raised:
+        lost("/no/such/tmp.json")
+    assert not isinstance(raised.value, UserError)
