@@ -99,3 +99,14 @@ def test_thin_runs_rgb_and_full_on_three_objects_with_one_recipe():
 def test_thin_paper_recipe_keeps_the_paper_size(name):
     cfg = _runs(name, "paper", only=("bottle-full-s0",))["bottle-full-s0"]
     assert (cfg["model"]["in_size"], cfg["model"]["out_size"], cfg["data"]["extra_train_frames"]) == (256, 64, 1200)
+
+
+def test_thin_steps_doubles_only_the_steps_and_its_full_runs_are_thins():
+    runs = _runs("thin_steps")
+    assert list(runs) == ["fork-full-s0", "fork-steps3000-s0", "knife-full-s0", "knife-steps3000-s0"]
+    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
+    for obj in ("fork", "knife"):
+        full, longer = runs[f"{obj}-full-s0"], runs[f"{obj}-steps3000-s0"]
+        _valid(full)
+        assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
+        assert config_differences(longer, full) == ["trainer.max_steps"] and longer["trainer"]["max_steps"] == 3000
