@@ -129,7 +129,6 @@ class PPPLitModule(L.LightningModule):
         names = {int(o["obj_id"]): str(o["name"]) for o in hp["objects"]}
         self.val_metrics = PoseEvaluator(methods=tuple(hp["pnp"]["methods"]), object_names=names or None)
 
-    # ------------------------------------------------------------------ forward / loss
     @classmethod
     def from_checkpoint(
         cls, path: str, trust: str | Sequence[str] | None = (), map_location: str = "cpu"
@@ -151,6 +150,7 @@ class PPPLitModule(L.LightningModule):
         net = net_from_checkpoint(ckpt, trust, source=str(path))
         return cls(model=net, model_config=hp.pop("model"), **hp)
 
+    # ------------------------------------------------------------------ forward / loss
     def forward(self, batch: Mapping[str, Tensor], teacher: Tensor | None = None) -> PoseOutput:
         """The model on a batch; ``teacher`` (B,) bool: samples whose head sees the ground-truth maps.
 
