@@ -110,3 +110,16 @@ def test_thin_steps_doubles_only_the_steps_and_its_full_runs_are_thins():
         _valid(full)
         assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
         assert config_differences(longer, full) == ["trainer.max_steps"] and longer["trainer"]["max_steps"] == 3000
+
+
+def test_thin_data_quadruples_only_the_extra_frames_and_its_full_runs_are_thins():
+    runs = _runs("thin_data")
+    assert list(runs) == ["fork-full-s0", "fork-data4800-s0", "knife-full-s0", "knife-data4800-s0"]
+    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
+    for obj in ("fork", "knife"):
+        full, more = runs[f"{obj}-full-s0"], runs[f"{obj}-data4800-s0"]
+        _valid(full)
+        assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
+        # the render node follows data.extra_train_frames: the study renders the extra frames first
+        assert config_differences(more, full) == ["data.extra_train_frames", "data.render.extra_train_frames"]
+        assert (full["data"]["extra_train_frames"], more["data"]["extra_train_frames"]) == (1200, 4800)
