@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -9,9 +11,10 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
+from pppkit.config import plain
 from pppkit.study.matrix import StudyRun, expand_study
 
-__all__ = ["StudyCallback", "selected_runs"]
+__all__ = ["StudyCallback", "distinct_datasets", "selected_runs"]
 
 
 def selected_runs(config: DictConfig) -> list[StudyRun]:
@@ -34,6 +37,29 @@ def selected_runs(config: DictConfig) -> list[StudyRun]:
     return runs
 
 
+def distinct_datasets(data_cfgs: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """The ``data`` configs that render differently, first of each kept, in order.
+
+    Two runs share a rendering when their root, objects, camera and ``render`` settings agree: runs
+    of one object whose data regimes differ (``render.extra_train_frames``) each need theirs.
+
+    Example:
+        >>> base = {"root": "d", "objects": ["fork"], "render": {"extra_train_frames": 0}}
+        >>> more = {**base, "render": {"extra_train_frames": 4800}}
+        >>> [c["render"]["extra_train_frames"] for c in distinct_datasets([base, more, dict(base)])]
+        [0, 4800]
+    """
+    seen: set[str] = set()
+    out = []
+    for cfg in data_cfgs:
+        cfg = plain(cfg)
+        key = json.dumps({k: cfg.get(k) for k in ("root", "objects", "camera", "render")}, sort_keys=True, default=str)
+        if key not in seen:
+            seen.add(key)
+            out.append(cfg)
+    return out
+
+
 class StudyCallback(Callback):
     """``on_multirun_start``: composes every launched run's train config (a typo fails now, not after
     hours of training) and renders each distinct dataset once, in this process, so that parallel
@@ -46,15 +72,13 @@ class StudyCallback(Callback):
 
         experiment = config.hydra.runtime.choices.get("experiment")
         study_dir = Path(config.hydra.sweep.dir)
-        rendered: set[tuple[str, tuple[str, ...]]] = set()
-        for run in selected_runs(config):
-            _, train_cfg = run_train_config(
-                run, config, experiment, list(config.hydra.overrides.task), study_dir / "runs" / run.name
-            )
-            key = (str(train_cfg.data.get("root")), tuple(train_cfg.data.objects))
-            if key not in rendered:
-                ensure_dataset(train_cfg.data)
-                rendered.add(key)
+        overrides = list(config.hydra.overrides.task)
+        data_cfgs = [
+            run_train_config(run, config, experiment, overrides, study_dir / "runs" / run.name)[1].data
+            for run in selected_runs(config)
+        ]
+        for data_cfg in distinct_datasets(data_cfgs):
+            ensure_dataset(data_cfg)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         from pppkit.study.outputs import write_study

@@ -10,6 +10,7 @@ from pppkit.config import config_differences
 from pppkit.geometry import RoiConfig
 from pppkit.models.decoder import SkipDecoder
 from pppkit.study import expand_study, train_overrides
+from pppkit.study.hooks import distinct_datasets
 from pppkit.study.resolvers import register_resolvers
 
 register_resolvers()
@@ -123,3 +124,12 @@ def test_thin_data_quadruples_only_the_extra_frames_and_its_full_runs_are_thins(
         # the render node follows data.extra_train_frames: the study renders the extra frames first
         assert config_differences(more, full) == ["data.extra_train_frames", "data.render.extra_train_frames"]
         assert (full["data"]["extra_train_frames"], more["data"]["extra_train_frames"]) == (1200, 4800)
+
+
+def test_the_study_renders_each_data_regime_of_an_object():
+    """thin_data's two regimes of one object share root and objects: each must still be rendered before the jobs."""
+    runs = _runs("thin_data")
+    datasets = distinct_datasets(cfg["data"] for cfg in runs.values())
+    regimes = sorted((tuple(d["objects"]), d["render"]["extra_train_frames"]) for d in datasets)
+    assert regimes == [(("fork",), 1200), (("fork",), 4800), (("knife",), 1200), (("knife",), 4800)]
+    assert len(distinct_datasets([runs["fork-full-s0"]["data"]] * 3)) == 1
