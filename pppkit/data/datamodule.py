@@ -200,11 +200,11 @@ class PolarDataModule(LightningDataModule):
         split = "train" if train else (self.val_split if stage == "val" else "test")
         bop = self.layout == "bop"
         split_data = bop_split(self.root, **self.bop) if bop else load_split(self.root)
-        ids = with_extra_train(with_validation(split_data, self.val_fraction), self.extra_train_frames)[split]
+        names = [self.objects] if isinstance(self.objects, str) else self.objects
+        ids = with_extra_train(with_validation(split_data, self.val_fraction), self.extra_train_frames, names)[split]
         etas = self.etas
         if isinstance(etas, (int, float)) and not bop:  # one index for every object of the split
-            names = [self.objects] if isinstance(self.objects, str) else (self.objects or ids)
-            etas = {str(name): float(etas) for name in names}
+            etas = {str(name): float(etas) for name in (names or ids)}
         dataset, extra = (BopPolarDataset, self.bop) if bop else (PolarPoseDataset, {})
         return dataset(
             self.root,

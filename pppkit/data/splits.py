@@ -164,15 +164,17 @@ def with_validation(split: Mapping[str, Any], val_fraction: float) -> dict[str, 
     return {**split, "train": train, "val": val}
 
 
-def with_extra_train(split: Mapping[str, Any], count: int) -> dict[str, Any]:
+def with_extra_train(split: Mapping[str, Any], count: int, objects: Sequence[str] | None = None) -> dict[str, Any]:
     """``split`` (of :func:`load_split`) with each object's first ``count`` extra frames added to ``"train"``.
 
     The extra training frames (``split.json``'s ``"extra_train"``, written by
     :func:`~pppkit.data.write_dataset` with ``extra_train_frames``) only ever train: the
-    validation and test splits stay those of the base frames. The input is not modified.
+    validation and test splits stay those of the base frames. ``objects`` names the objects that
+    get them (None: every object of the split); the others keep their base frames, and a
+    dataset's other objects need not have that many rendered. The input is not modified.
 
     Raises:
-        ValueError: an object of the split has fewer than ``count`` extra frames on disk (render them).
+        ValueError: an object that gets extra frames has fewer than ``count`` on disk (render them).
 
     Example:
         >>> s = {"train": {"cup": [1, 4]}, "test": {"cup": [0, 2, 3]}, "extra_train": {"cup": [100000, 100001]}}
@@ -185,6 +187,8 @@ def with_extra_train(split: Mapping[str, Any], count: int) -> dict[str, Any]:
     extra = split.get("extra_train", {})
     train = dict(split["train"])
     for name, ids in train.items():
+        if objects is not None and name not in objects:
+            continue
         have = set(extra.get(name, []))
         if not have.issuperset(wanted):
             raise ValueError(

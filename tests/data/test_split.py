@@ -170,3 +170,29 @@ def test_extra_frames_are_checked():
     with pytest.raises(ValueError, match="extra training frames"):
         make_split(EXTRA_TRAIN_START + 1, 0.1, 0, "cup")
     assert with_extra_train({"train": {"cup": [3]}, "test": {}}, 0) == {"train": {"cup": [3]}, "test": {}}
+
+
+def test_extra_frames_are_added_to_the_named_objects_only():
+    """A dataset whose objects have different numbers of extra frames serves each object's regime."""
+    from pppkit.data import with_extra_train
+
+    split = {"train": {"fork": [1], "bottle": [2]}, "test": {}, "extra_train": {"fork": [100000, 100001], "bottle": []}}
+    out = with_extra_train(split, 2, ["fork"])
+    assert out["train"] == {"fork": [1, 100000, 100001], "bottle": [2]}
+    with pytest.raises(ValueError, match="'bottle' has 0 extra training frames"):
+        with_extra_train(split, 2)  # every object of the split gets them
+    assert split["train"] == {"fork": [1], "bottle": [2]}  # the input is not modified
+
+
+def test_a_data_module_needs_the_extra_frames_of_its_own_objects_only(tmp_path):
+    kw = {"num_frames": 12, "train_fraction": 0.3, "val_fraction": 0.3, "camera": CAM, "progress": False}
+    write_dataset(tmp_path, ["cup", "can"], **kw)
+    write_dataset(tmp_path, ["cup"], extra_train_frames=2, **kw)  # one object's larger regime in the same dataset
+    dm = PolarDataModule(str(tmp_path), "cup", roi={"in_size": 16, "out_size": 4}, num_workers=0, extra_train_frames=2)
+    dm.setup("fit")
+    assert sum(fr["im_id"] >= 100000 for fr in dm.datasets["train"].frames) == 2
+    every = PolarDataModule(
+        str(tmp_path), None, roi={"in_size": 16, "out_size": 4}, num_workers=0, extra_train_frames=2
+    )
+    with pytest.raises(ValueError, match="'can' has 0 extra training frames"):
+        every.setup("fit")
