@@ -133,3 +133,20 @@ def test_the_study_renders_each_data_regime_of_an_object():
     regimes = sorted((tuple(d["objects"]), d["render"]["extra_train_frames"]) for d in datasets)
     assert regimes == [(("fork",), 1200), (("fork",), 4800), (("knife",), 1200), (("knife",), 4800)]
     assert len(distinct_datasets([runs["fork-full-s0"]["data"]] * 3)) == 1
+
+
+def test_thin_width_doubles_only_the_encoders_width_and_its_full_runs_are_thins():
+    runs = _runs("thin_width")
+    assert list(runs) == ["fork-full-s0", "fork-width64-s0", "knife-full-s0", "knife-width64-s0"]
+    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
+    for obj in ("fork", "knife"):
+        full, wide = runs[f"{obj}-full-s0"], runs[f"{obj}-width64-s0"]
+        _valid(wide)
+        assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
+        # the size node and the two encoders that read it
+        assert config_differences(wide, full) == [
+            "model.branches.physical.encoder.width",
+            "model.branches.polar.encoder.width",
+            "model_size.encoder_width",
+        ]
+        assert (full["model_size"]["encoder_width"], wide["model_size"]["encoder_width"]) == (32, 64)
