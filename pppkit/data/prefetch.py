@@ -10,11 +10,14 @@ tensor kernels of loading (crops, resampling) and of training release the GIL, s
 The batches are the same, in the same order, as those of a plain ``DataLoader`` with the same
 arguments: one thread draws them, in turn, from the same sampler and generator. An exception
 raised while loading is raised again, unchanged, by the ``next()`` that would have returned that
-batch.
+batch. At interpreter exit every producer still running is stopped and waited for (it ends after
+the batch it is preparing, waiting at most 30 s for each): a daemon thread caught inside a tensor kernel
+when the interpreter finalises aborts the process (``std::terminate``, exit status 134).
 """
 
 from __future__ import annotations
 
+import atexit
 import queue
 import threading
 from collections.abc import Iterator
@@ -26,6 +29,20 @@ __all__ = ["PrefetchLoader"]
 
 _DONE = object()
 _POLL_S = 0.1  # how often a blocked producer checks whether its consumer has gone
+_EXIT_WAIT_S = 30.0  # at interpreter exit, how long to wait for each running producer to finish its batch
+
+# the running producers' stop events and threads (not their consumers: a dropped consumer is still collected)
+_RUNNING: set[tuple[threading.Event, threading.Thread]] = set()
+
+
+@atexit.register
+def _stop_running_producers() -> None:
+    """Stop every running producer and wait for it to leave its batch before the interpreter finalises."""
+    running = list(_RUNNING)
+    for stop, _ in running:
+        stop.set()
+    for _, thread in running:
+        thread.join(_EXIT_WAIT_S)
 
 
 class _Raised:
@@ -52,10 +69,11 @@ def _produce(source: Iterator[Any], q: queue.Queue[Any], stop: threading.Event) 
         for item in source:
             if not _put(q, stop, item):
                 return
+        _put(q, stop, _DONE)
     except BaseException as error:  # noqa: BLE001 - carried to the consumer and raised there
         _put(q, stop, _Raised(error))
-        return
-    _put(q, stop, _DONE)
+    finally:
+        _RUNNING.discard((stop, threading.current_thread()))
 
 
 class _ThreadedIterator:
@@ -72,9 +90,11 @@ class _ThreadedIterator:
         # at the first next(), as a plain loader first reads its sampler then: an iterator made and
         # never used (Lightning makes some) must not draw an epoch from the sampler
         source, self._source = self._source, None
-        threading.Thread(
+        thread = threading.Thread(
             target=_produce, args=(source, self._queue, self._stop), name="pppkit-prefetch", daemon=True
-        ).start()
+        )
+        _RUNNING.add((self._stop, thread))
+        thread.start()
 
     def __iter__(self) -> _ThreadedIterator:
         return self

@@ -112,3 +112,33 @@ def test_a_data_module_with_its_frame_cache_pickles_for_spawned_processes():
     dm = PolarDataModule(None, ["can"], roi={"in_size": 32, "out_size": 8}, batch_size=2, num_workers=0)
     clone = pickle.loads(pickle.dumps(dm))  # what ddp_spawn and spawned loader workers do
     assert clone.cache.budget_bytes == dm.cache.budget_bytes and clone.cache.put("k", {"x": torch.zeros(2).numpy()})
+
+
+_EXIT_WHILE_LOADING = """
+import torch
+from pppkit.data import PrefetchLoader
+
+class Slow(torch.utils.data.Dataset):  # each sample spends its time inside tensor kernels, GIL released
+    def __len__(self):
+        return 1000
+
+    def __getitem__(self, i):
+        a = torch.randn(300, 300)
+        for _ in range(20):
+            a = a @ a / 300
+        return a.sum()
+
+it = iter(PrefetchLoader(Slow(), batch_size=4, prefetch_batches=2))
+next(it)
+print("exiting", flush=True)  # the producer is preparing the next batches
+"""
+
+
+def test_exiting_while_the_thread_loads_ends_the_process_cleanly():
+    """A daemon thread inside a tensor kernel at interpreter exit aborts the process (std::terminate, status 134)."""
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", _EXIT_WHILE_LOADING], capture_output=True, text=True, timeout=120)
+    assert (run.returncode, run.stdout.strip()) == (0, "exiting"), run.stderr[-2000:]
+    assert "terminate" not in run.stderr
