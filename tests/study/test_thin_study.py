@@ -33,13 +33,13 @@ def _runs(name: str, experiment: str = "demo", only: tuple[str, ...] | None = No
     return out
 
 
-def _valid(cfg: dict) -> None:
+def _valid(cfg: dict, dataset: str = "study_cpu") -> None:
     """What a run needs of its config: a decoder for its sizes, its ROI targets, its data regime rendered."""
     model, data = cfg["model"], cfg["data"]
     SkipDecoder([(64, 128, 256, 512)] * 2, model["in_size"], model["out_size"], 8)  # raises on bad sizes
     assert RoiConfig.from_any(data["roi"]).out_size == model["out_size"]  # the ROI follows the model's sizes
     assert data["render"]["extra_train_frames"] == data["extra_train_frames"]
-    assert cfg["trainer"]["max_steps"] == 1500 and data["name"] == "study_cpu"
+    assert cfg["trainer"]["max_steps"] == 1500 and data["name"] == dataset
 
 
 def test_thin_drivers_change_one_thing_each_on_the_fork():
@@ -150,3 +150,24 @@ def test_thin_width_doubles_only_the_encoders_width_and_its_full_runs_are_thins(
             "model_size.encoder_width",
         ]
         assert (full["model_size"]["encoder_width"], wide["model_size"]["encoder_width"]) == (32, 64)
+
+
+def test_thin_camera_changes_only_the_camera_and_the_roi_and_its_full_run_is_thins():
+    runs = _runs("thin_camera")
+    assert list(runs) == ["fork-full-s0", "fork-camera_full-s0"]
+    full, camera = runs["fork-full-s0"], runs["fork-camera_full-s0"]
+    assert full == _runs("thin", only=("fork-full-s0",))["fork-full-s0"]  # thin's run: its folder is reused
+    _valid(camera, dataset="study_cpu_full")
+    assert camera["data"]["camera"] is None and full["data"]["camera"] == {"scale": 0.5}
+    assert (camera["model"]["in_size"], camera["model"]["out_size"]) == (128, 32)
+    # its own dataset (a rendering is never read at another camera), the camera and the ROI side
+    assert camera["data"]["root"] != full["data"]["root"]
+    assert config_differences(camera, full) == [
+        "data.camera",
+        "data.name",
+        "data.roi.in_size",
+        "data.root",
+        "eval.bop_dataset",
+        "model.in_size",
+        "model_size.in_size",
+    ]
