@@ -102,25 +102,27 @@ def test_thin_paper_recipe_keeps_the_paper_size(name):
     assert (cfg["model"]["in_size"], cfg["model"]["out_size"], cfg["data"]["extra_train_frames"]) == (256, 64, 1200)
 
 
-def test_thin_steps_doubles_only_the_steps_and_its_full_runs_are_thins():
-    runs = _runs("thin_steps")
-    assert list(runs) == ["fork-full-s0", "fork-steps3000-s0", "knife-full-s0", "knife-steps3000-s0"]
-    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
-    for obj in ("fork", "knife"):
-        full, longer = runs[f"{obj}-full-s0"], runs[f"{obj}-steps3000-s0"]
+def _probe(name: str, variant: str, objects: tuple[str, ...] = ("fork", "knife")) -> dict[str, tuple[dict, dict]]:
+    """A one-seed probe on thin's recipe, per object: its ``full`` run (checked to be thin's) and its ``variant`` run."""
+    runs = _runs(name)
+    assert list(runs) == [f"{obj}-{v}-s0" for obj in objects for v in ("full", variant)]
+    thin = _runs("thin", only=tuple(f"{obj}-full-s0" for obj in objects))
+    out = {}
+    for obj in objects:
+        full = runs[f"{obj}-full-s0"]
         _valid(full)
         assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
+        out[obj] = (full, runs[f"{obj}-{variant}-s0"])
+    return out
+
+
+def test_thin_steps_doubles_only_the_steps_and_its_full_runs_are_thins():
+    for full, longer in _probe("thin_steps", "steps3000").values():
         assert config_differences(longer, full) == ["trainer.max_steps"] and longer["trainer"]["max_steps"] == 3000
 
 
 def test_thin_data_quadruples_only_the_extra_frames_and_its_full_runs_are_thins():
-    runs = _runs("thin_data")
-    assert list(runs) == ["fork-full-s0", "fork-data4800-s0", "knife-full-s0", "knife-data4800-s0"]
-    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
-    for obj in ("fork", "knife"):
-        full, more = runs[f"{obj}-full-s0"], runs[f"{obj}-data4800-s0"]
-        _valid(full)
-        assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
+    for full, more in _probe("thin_data", "data4800").values():
         # the render node follows data.extra_train_frames: the study renders the extra frames first
         assert config_differences(more, full) == ["data.extra_train_frames", "data.render.extra_train_frames"]
         assert (full["data"]["extra_train_frames"], more["data"]["extra_train_frames"]) == (1200, 4800)
@@ -136,13 +138,8 @@ def test_the_study_renders_each_data_regime_of_an_object():
 
 
 def test_thin_width_doubles_only_the_encoders_width_and_its_full_runs_are_thins():
-    runs = _runs("thin_width")
-    assert list(runs) == ["fork-full-s0", "fork-width64-s0", "knife-full-s0", "knife-width64-s0"]
-    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
-    for obj in ("fork", "knife"):
-        full, wide = runs[f"{obj}-full-s0"], runs[f"{obj}-width64-s0"]
+    for full, wide in _probe("thin_width", "width64").values():
         _valid(wide)
-        assert full == thin[f"{obj}-full-s0"]  # the same run as thin's: its folder is reused
         # the size node and the two encoders that read it
         assert config_differences(wide, full) == [
             "model.branches.physical.encoder.width",
@@ -153,10 +150,7 @@ def test_thin_width_doubles_only_the_encoders_width_and_its_full_runs_are_thins(
 
 
 def test_thin_camera_changes_only_the_camera_and_the_roi_and_its_full_run_is_thins():
-    runs = _runs("thin_camera")
-    assert list(runs) == ["fork-full-s0", "fork-camera_full-s0"]
-    full, camera = runs["fork-full-s0"], runs["fork-camera_full-s0"]
-    assert full == _runs("thin", only=("fork-full-s0",))["fork-full-s0"]  # thin's run: its folder is reused
+    full, camera = _probe("thin_camera", "camera_full", objects=("fork",))["fork"]
     _valid(camera, dataset="study_cpu_full")
     assert camera["data"]["camera"] is None and full["data"]["camera"] == {"scale": 0.5}
     assert (camera["model"]["in_size"], camera["model"]["out_size"]) == (128, 32)
