@@ -19,6 +19,7 @@ from pppkit.geometry import (
     crop_roi_coverage,
     crop_roi_masked,
     egocentric_to_allocentric,
+    normalize_vectors,
     pad_symmetries,
     roi_intrinsics,
     site_encode,
@@ -204,7 +205,7 @@ def make_sample(
     crop, ok = crop_targets(targets, valid, local, size, out_size)
     nocs_roi = crop[0, :3]
     # unit normals on every covered cell (a fractional coverage must not shorten them)
-    normals_roi = torch.nn.functional.normalize(crop[0, 3:], dim=0) * (ok[0] > 0)
+    normals_roi = normalize_vectors(crop[0, 3:], dim=0) * (ok[0] > 0)
     R64, t64 = R.to(torch.float64)[None], t.to(torch.float64)[None]
     site = site_encode(t64, K64, center.to(torch.float64), size.to(torch.float64), out_size)[0]
     R_allo = egocentric_to_allocentric(R64, t64)[0]

@@ -28,6 +28,7 @@ from pppkit.geometry.rotation import (
 )
 from pppkit.geometry.symmetry import pad_symmetries, symmetry_transforms
 from pppkit.geometry.translation import site_decode, site_encode
+from pppkit.geometry.vectors import normalize_vectors
 from pppkit.geometry.window import TARGET_KINDS, RoiConfig, clip_window, roi_window
 
 __all__ = [
@@ -46,6 +47,7 @@ __all__ = [
     "egocentric_to_allocentric",
     "inverse_3x3",
     "matrix_to_rot6d",
+    "normalize_vectors",
     "pad_symmetries",
     "project_points",
     "render_box_nocs",

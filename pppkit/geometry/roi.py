@@ -19,6 +19,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from pppkit._checks import check_batch, check_floating, check_positive_int, check_shape
+from pppkit.geometry.vectors import normalize_vectors
 
 __all__ = [
     "bbox_to_roi",
@@ -257,7 +258,7 @@ def crop_roi_masked(
     norm = summed[:, -1:]
     out = torch.where(out_valid, summed[:, :-1] / norm.clamp_min(1e-6), torch.zeros_like(summed[:, :-1]))
     if normalize:
-        out = F.normalize(out, dim=1, eps=1e-12)
+        out = normalize_vectors(out, dim=1)
     return out, out_valid.to(values.dtype)
 
 
@@ -344,7 +345,7 @@ def crop_roi_coverage(
     hit = covered > 1e-9 * area
     mean = torch.where(hit, sums[:, :-1] / covered.clamp_min(1e-300), torch.zeros_like(sums[:, :-1]))
     if normalize:
-        mean = F.normalize(mean, dim=1, eps=1e-12)
+        mean = normalize_vectors(mean, dim=1)
     coverage = torch.where(hit, covered / area, torch.zeros_like(covered)).clamp(0.0, 1.0)
     return mean.to(values.dtype), coverage.to(values.dtype)
 

@@ -12,6 +12,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from pppkit._checks import check_shape
+from pppkit.geometry.vectors import normalize_vectors
 
 __all__ = ["GeometryLoss", "mask_loss", "nocs_loss", "normals_loss"]
 
@@ -103,7 +104,7 @@ def normals_loss(normals_pred: Tensor, normals_gt: Tensor, mask_gt: Tensor, eps:
         1.0
     """
     _check_maps({"normals_pred": (normals_pred, 3), "normals_gt": (normals_gt, 3), "mask_gt": (mask_gt, 1)})
-    cos = (F.normalize(normals_pred, dim=1, eps=eps) * F.normalize(normals_gt, dim=1, eps=eps)).sum(1, keepdim=True)
+    cos = (normalize_vectors(normals_pred, 1, eps) * normalize_vectors(normals_gt, 1, eps)).sum(1, keepdim=True)
     return _masked_mean(1.0 - cos, mask_gt)
 
 

@@ -10,6 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from pppkit.geometry.vectors import normalize_vectors
 from pppkit.models.fusion import ConvBNReLU
 
 __all__ = ["GeometryHeads", "GeometryMaps", "SkipDecoder"]
@@ -113,5 +114,5 @@ class GeometryHeads(nn.Module):
     def forward(self, x: Tensor) -> GeometryMaps:
         normals = None
         if self.normals is not None:
-            normals = F.normalize(self.normals(x), dim=1, eps=1e-6)
+            normals = normalize_vectors(self.normals(x), dim=1, eps=1e-6)
         return GeometryMaps(self.mask(x), normals, torch.sigmoid(self.nocs(x)))

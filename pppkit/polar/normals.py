@@ -13,6 +13,7 @@ from torch import Tensor
 
 from pppkit._checks import check_floating, check_shape
 from pppkit.geometry.camera import inverse_3x3
+from pppkit.geometry.vectors import normalize_vectors
 
 from ._math import as_eta
 from .fresnel import _diffuse_sincos, _specular_sincos
@@ -49,7 +50,7 @@ def view_directions(K: Tensor, height: int, width: int) -> Tensor:
     )
     pix = torch.stack([u, v, torch.ones_like(u)], dim=0).reshape(3, -1)
     rays = inverse_3x3(K) @ pix  # (B, 3, HW); closed form: exports to ONNX
-    rays = rays / torch.linalg.vector_norm(rays, dim=1, keepdim=True)
+    rays = normalize_vectors(rays, dim=1)
     return rays.reshape(K.shape[0], 3, int(height), int(width))
 
 

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from pppkit._checks import check_floating, check_shape
+from pppkit.geometry.vectors import normalize_vectors
 
 from ._math import tracks_grad
 from .forward import _ray_frame_angles
@@ -329,7 +330,7 @@ def _informative_pixels(
         if a.shape != rho.shape:
             raise ValueError(f"albedo {tuple(albedo.shape)} and dolp {tuple(dolp.shape)} must have the same shape")
         keep = keep & torch.isfinite(a.detach()) & (a.detach() > 0)
-    unit = normals / torch.linalg.vector_norm(normals, dim=1, keepdim=True).clamp_min(1e-12)
+    unit = normalize_vectors(normals, dim=1)
     # the diffuse part is albedo × smooth shading, relative to S0 (selected first: S0 is 0 off the object)
     shading_scale = a.expand_as(s0)[keep] / s0[keep]
     return (rho[keep], s2[keep], c[keep], shading_scale, _sh_basis(unit.permute(0, 2, 3, 1)[keep])), keep
