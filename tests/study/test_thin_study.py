@@ -150,18 +150,18 @@ def test_thin_width_doubles_only_the_encoders_width_and_its_full_runs_are_thins(
 
 
 def test_thin_camera_changes_only_the_camera_and_the_roi_and_its_full_run_is_thins():
-    full, camera = _probe("thin_camera", "camera_full", objects=("fork",))["fork"]
-    _valid(camera, dataset="study_cpu_full")
-    assert camera["data"]["camera"] is None and full["data"]["camera"] == {"scale": 0.5}
-    assert (camera["model"]["in_size"], camera["model"]["out_size"]) == (128, 32)
-    # its own dataset (a rendering is never read at another camera), the camera and the ROI side
-    assert camera["data"]["root"] != full["data"]["root"]
-    assert config_differences(camera, full) == [
-        "data.camera",
-        "data.name",
-        "data.roi.in_size",
-        "data.root",
-        "eval.bop_dataset",
-        "model.in_size",
-        "model_size.in_size",
-    ]
+    for full, camera in _probe("thin_camera", "camera_full").values():
+        _valid(camera, dataset="study_cpu_full")
+        assert camera["data"]["camera"] is None and full["data"]["camera"] == {"scale": 0.5}
+        assert (camera["model"]["in_size"], camera["model"]["out_size"]) == (128, 32)
+        # its own dataset (a rendering is never read at another camera), the camera and the ROI side
+        assert camera["data"]["root"] != full["data"]["root"]
+        assert config_differences(camera, full) == [
+            "data.camera",
+            "data.name",
+            "data.roi.in_size",
+            "data.root",
+            "eval.bop_dataset",
+            "model.in_size",
+            "model_size.in_size",
+        ]
