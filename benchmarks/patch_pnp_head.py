@@ -3,15 +3,19 @@
 The learned PnP head is what limits a short PPP-Net training run (the dense maps become usable for
 RANSAC-PnP long before Patch-PnP leaves the mean pose). This benchmark takes the decoder out of
 the question: it trains :class:`pppkit.pnp.PatchPnP` on the *ground-truth* NOCS, normals and 2D
-coordinates of a rendered dataset's training ROIs (the demo's zoom-in, 16 x 16 maps) with
+coordinates of a rendered dataset's training ROIs (the demo's zoom-in; ``--size``: the maps of
+``conf/model/size/small.yaml``, 16 x 16, or another size's, e.g. ``small32``, 32 x 32) with
 :class:`pppkit.losses.PoseLoss`, AdamW, 50 warm-up steps then cosine to 1 %, batch 16, and
 reports the median allocentric rotation error (symmetry aware, degrees) on held-out ROIs (the
 last training ROIs beyond ``--train-rois`` plus the validation split) every 200 steps, and the
 mean absolute SITE error at the end. Every variant runs in the same process from the same seed
-on the same ROIs; ``reference`` is the demo size's head of ``conf/model/size/small.yaml`` with
-the paper's loss weights, and ``ratio`` is each variant's final error over the reference's.
+on the same ROIs; ``reference`` is the size's own head with the paper's loss weights,
+``wide_w_rot_3`` the head and rotation weight ``experiment=demo`` trains (at its Patch-PnP lr, a
+quarter of 2e-3), and ``ratio`` is each variant's final error over the reference's.
+``--extra-train-frames`` adds a dataset's training-only frames (``data.extra_train_frames``).
 
-Usage: ``python benchmarks/patch_pnp_head.py [--root data_cache/demo] [--objects teapot] [--steps 600]``
+Usage: ``python benchmarks/patch_pnp_head.py [--root data_cache/demo] [--objects teapot] [--steps 600]
+[--size small] [--extra-train-frames 0]``
 (render the data first, e.g. with ``make demo``; about 10 s per variant after loading the ROIs).
 """
 
@@ -34,7 +38,7 @@ from pppkit.metrics import rotation_error
 from pppkit.pnp import PatchPnP
 from pppkit.training.schedules import warmup_cosine
 
-SMALL = OmegaConf.to_container(OmegaConf.load(Path(pppkit.__file__).parent / "conf/model/size/small.yaml"))
+SIZES = Path(pppkit.__file__).parent / "conf/model/size"
 KEYS = ("mask", "nocs", "normals", "coords2d", "extents", "R_allo", "site", "points", "sym_R")
 WIDE = {"hidden": 128, "fc_dims": [512, 256], "num_groups": 32}
 # name -> (PatchPnP kwargs over the small size's head, PoseLoss kwargs, AdamW lr)
@@ -49,6 +53,11 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any], float]] = {
     "w_rot_3": ({}, {"w_rot": 3.0}, 5e-4),
     "w_rot_10": ({}, {"w_rot": 10.0}, 5e-4),
     "wide_w_rot_3": (WIDE, {"w_rot": 3.0}, 5e-4),
+    "wide_w_rot_3_lr_2e-3": (WIDE, {"w_rot": 3.0}, 2e-3),
+    "wider_w_rot_3": ({"hidden": 256, "fc_dims": [1024, 512], "num_groups": 32}, {"w_rot": 3.0}, 5e-4),
+    "wide_w_rot_3_w_z_3": (WIDE, {"w_rot": 3.0, "w_z": 3.0}, 5e-4),
+    "wide_w_rot_3_w_z_10": (WIDE, {"w_rot": 3.0, "w_z": 10.0}, 5e-4),
+    "wide_w_rot_3_w_t_10": (WIDE, {"w_rot": 3.0, "w_center": 10.0, "w_z": 10.0}, 5e-4),
 }
 
 
@@ -69,15 +78,16 @@ def head_input(rois: Mapping[str, torch.Tensor]) -> torch.Tensor:
 def train_head(
     train: Mapping[str, torch.Tensor],
     held: Mapping[str, torch.Tensor],
+    size: Mapping[str, Any],
     head_kwargs: Mapping[str, Any],
     loss_kwargs: Mapping[str, Any],
     lr: float,
     steps: int,
     seed: int,
 ) -> dict[str, Any]:
-    """Train one head; its held-out rotation error curve (every 200 steps) and final SITE error."""
+    """Train one head of ``size`` (a ``conf/model/size`` node); its held-out rotation error curve (every 200 steps) and final SITE error."""
     torch.manual_seed(seed)
-    head = PatchPnP(in_channels=8, in_size=SMALL["out_size"], **{**SMALL["pnp"], **head_kwargs})
+    head = PatchPnP(in_channels=8, in_size=size["out_size"], **{**size["pnp"], **head_kwargs})
     loss_fn = PoseLoss(**loss_kwargs)
     opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-2)
     sched = warmup_cosine(opt, steps, warmup_steps=50, min_factor=0.01)
@@ -117,16 +127,22 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--size", default="small", help="a conf/model/size entry: its ROI and head")
+    parser.add_argument("--extra-train-frames", type=int, default=0, help="the dataset's training-only frames to add")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    if not (SIZES / f"{args.size}.yaml").is_file():
+        parser.error(f"--size {args.size!r}: no {SIZES / args.size}.yaml")
+    size = OmegaConf.to_container(OmegaConf.load(SIZES / f"{args.size}.yaml"))
     dm = PolarDataModule(
         args.root,
         args.objects,
-        roi={"in_size": SMALL["in_size"], "out_size": SMALL["out_size"], "zoom_scale": (0.9, 1.1), "zoom_shift": 0.1},
+        roi={"in_size": size["in_size"], "out_size": size["out_size"], "zoom_scale": (0.9, 1.1), "zoom_shift": 0.1},
         batch_size=16,
         num_workers=0,
         pin_memory=False,
         val_fraction=0.05,
+        extra_train_frames=args.extra_train_frames,
     )
     dm.setup("fit")
     rois = collect(dm.train_dataloader())
@@ -140,7 +156,7 @@ def main() -> None:
     results: dict[str, Any] = {}
     for name in args.variants:
         head_kwargs, loss_kwargs, lr = VARIANTS[name]
-        runs = [train_head(train, held, head_kwargs, loss_kwargs, lr, args.steps, seed) for seed in args.seeds]
+        runs = [train_head(train, held, size, head_kwargs, loss_kwargs, lr, args.steps, seed) for seed in args.seeds]
         results[name] = {
             "head": head_kwargs,
             "loss": loss_kwargs,
@@ -157,6 +173,9 @@ def main() -> None:
             {
                 "benchmark": "patch_pnp_head",
                 "root": args.root,
+                "objects": args.objects,
+                "size": args.size,
+                "extra_train_frames": args.extra_train_frames,
                 "steps": args.steps,
                 "batch": 16,
                 "train_rois": args.train_rois,

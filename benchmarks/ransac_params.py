@@ -47,9 +47,8 @@ def default_ransac() -> dict[str, Any]:
         return OmegaConf.to_container(compose("eval", ["ckpt=unused"]).pnp.ransac, resolve=True)
 
 
-@torch.no_grad()
-def predictions(path: str) -> dict[str, Predictions]:
-    """The checkpoint's predicted NOCS and mask probabilities with the batch keys RANSAC-PnP and scoring need, per split."""
+def checkpoint_data(path: str) -> tuple[torch.nn.Module, Any]:
+    """The checkpoint's network (eval mode) and its run's data module, validation and test set up (the data and ROI ``pppkit-eval`` reads)."""
     overrides = [f"ckpt={path}"]
     with initialize_config_module("pppkit.conf", version_base="1.3"):
         cfg = compose("eval", overrides)
@@ -61,6 +60,13 @@ def predictions(path: str) -> dict[str, Predictions]:
     dm = build_datamodule(cfg.data, 0)
     dm.setup("validate")
     dm.setup("test")
+    return net, dm
+
+
+@torch.no_grad()
+def predictions(path: str) -> dict[str, Predictions]:
+    """The checkpoint's predicted NOCS and mask probabilities with the batch keys RANSAC-PnP and scoring need, per split."""
+    net, dm = checkpoint_data(path)
     out: dict[str, Predictions] = {}
     for split, loader in (("val", dm.val_dataloader()), ("test", dm.test_dataloader())):
         out[split] = []

@@ -1,0 +1,150 @@
+"""Which predicted map limits the pose: both solvers on predicted and on ground-truth maps of trained checkpoints; prints one JSON line.
+
+Per checkpoint, on its test split (the data and ROI of its training run, as ``pppkit-eval`` reads
+them), ADD(-S)@0.1d (%), the median rotation error (degrees) and the median translation error
+(mm), over the solved ROIs, of:
+
+- ``patch``: Patch-PnP on the predicted maps (the evaluation's figure);
+- ``patch_gt_geometry``: Patch-PnP with the ground-truth NOCS and normals inside the ground-truth
+  mask (:func:`~pppkit.training.teacher_maps` on every ROI, the input the teacher curriculum gives
+  the head; the mask logits stay predicted);
+- ``patch_gt``: Patch-PnP with every map ground truth: those NOCS and normals and the ground-truth
+  coverage as the mask (its logit, clamped to [1e-4, 1 - 1e-4]); the same as ``patch_gt_geometry``
+  for a head that does not read the mask (``mask_attention="none"``, the default);
+- ``patch_R_gt_t`` / ``patch_t_gt_R``: Patch-PnP's rotation with the ground-truth translation, and
+  its translation with the ground-truth rotation (on the predicted maps): which half of the pose
+  the ADD(-S) misses come from;
+- ``ransac``: RANSAC-PnP on the predicted NOCS inside the predicted mask (the evaluation's figure);
+- ``ransac_gt_mask``: the predicted NOCS inside the ground-truth mask (its coverage in place of the
+  predicted probability);
+- ``ransac_gt_nocs``: the ground-truth NOCS inside the predicted mask;
+- ``ransac_gt``: both ground truth: the classical solver's ceiling at this map size and these thresholds.
+
+It also reports the NOCS error of the prediction on the covered cells (``nocs_error_mm``: mean and
+median distance in the object frame, NOCS difference times the object's extents). RANSAC-PnP runs
+with the configured setting (``conf/pnp/patch.yaml``) unless ``--mask-threshold`` /
+``--reproj-threshold`` are given.
+
+Usage: ``python benchmarks/map_oracle.py CKPT [CKPT ...] [--mask-threshold 0.3] [--reproj-threshold 6] [--threads 2]``
+(the network's pass over the test ROIs dominates: about 25 ms per ROI at the demo size on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from ransac_params import checkpoint_data, default_ransac
+
+from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
+from pppkit.pnp import dense_ransac_pnp
+from pppkit.training import teacher_maps
+
+METHODS = (
+    "patch",
+    "patch_gt_geometry",
+    "patch_gt",
+    "patch_R_gt_t",
+    "patch_t_gt_R",
+    "ransac",
+    "ransac_gt_mask",
+    "ransac_gt_nocs",
+    "ransac_gt",
+)
+
+
+class _Patch:
+    """Patch-PnP's decoded pose as a result (non-finite poses are failures)."""
+
+    def __init__(self, R: torch.Tensor, t: torch.Tensor) -> None:
+        self.R, self.t = R, t
+        self.success = torch.isfinite(R).flatten(1).all(1) & torch.isfinite(t).all(1)
+
+
+@torch.no_grad()
+def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
+    """Every method of :data:`METHODS` on the checkpoint's test ROIs, and the predicted NOCS's error on the covered cells."""
+    net, dm = checkpoint_data(path)
+    evaluator = PoseEvaluator(methods=METHODS, bop_errors=False)
+    errors_mm: list[torch.Tensor] = []
+    for batch in dm.test_dataloader():
+        maps = net.maps(batch)
+        everyone = torch.ones(batch["quad"].shape[0], dtype=torch.bool)
+        frame = (batch["K"], batch["roi_center"], batch["roi_size"])
+        gt_geometry = teacher_maps(maps, batch, everyone)
+        gt_all = gt_geometry._replace(mask_logits=torch.logit(batch["mask"].to(maps.mask_logits.dtype), eps=1e-4))
+        poses: dict[str, Any] = {
+            name: _Patch(*net.decode_pose(net.head(inputs, batch), *frame))
+            for name, inputs in (("patch", maps), ("patch_gt_geometry", gt_geometry), ("patch_gt", gt_all))
+        }
+        poses["patch_R_gt_t"] = _Patch(poses["patch"].R, batch["t"].to(poses["patch"].t.dtype))
+        poses["patch_t_gt_R"] = _Patch(batch["R"].to(poses["patch"].R.dtype), poses["patch"].t)
+        predicted_mask = torch.sigmoid(maps.mask_logits)
+        for name, nocs, mask in (
+            ("ransac", maps.nocs, predicted_mask),
+            ("ransac_gt_mask", maps.nocs, batch["mask"]),
+            ("ransac_gt_nocs", batch["nocs"], predicted_mask),
+            ("ransac_gt", batch["nocs"], batch["mask"]),
+        ):
+            poses[name] = dense_ransac_pnp(nocs, mask, batch["extents"], *frame, **ransac)
+        targets = PoseTargets.from_batch(batch)
+        for name, result in poses.items():
+            evaluator.update(name, PoseEstimates.from_result(result), targets)
+        covered = batch["mask"][:, 0] > 0.5
+        distance = (((maps.nocs - batch["nocs"]) * batch["extents"][:, :, None, None]) ** 2).sum(1).sqrt()
+        errors_mm.append(1000.0 * distance[covered])
+    methods = evaluator.compute()["methods"]
+    errors = torch.cat(errors_mm)
+    return {
+        **{
+            name: {
+                "add_s@0.1d": round(100 * methods[name]["mean"]["add_s@0.1d"], 1),
+                "re_median_deg": round(methods[name]["mean"]["re_median"], 1),
+                "te_median_mm": round(1000 * methods[name]["mean"]["te_median"], 1),
+            }
+            for name in METHODS
+        },
+        "rois": methods["patch"]["mean"]["n"],
+        "nocs_error_mm": {"mean": round(float(errors.mean()), 1), "median": round(float(errors.median()), 1)},
+        "covered_cells": int(errors.numel()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoints", nargs="+", help="pppkit-train checkpoints (best.ckpt)")
+    parser.add_argument("--mask-threshold", type=float, default=None, help="RANSAC-PnP's (default: the configured)")
+    parser.add_argument("--reproj-threshold", type=float, default=None, help="RANSAC-PnP's (default: the configured)")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    for path in args.checkpoints:
+        if not Path(path).is_file():
+            parser.error(f"checkpoint not found: {path}")
+    ransac = default_ransac()
+    for key, value in (("mask_threshold", args.mask_threshold), ("reproj_threshold", args.reproj_threshold)):
+        if value is not None:
+            ransac[key] = value
+    results = {os.path.relpath(path): oracle(path, ransac) for path in args.checkpoints}
+    print(
+        json.dumps(
+            {
+                "benchmark": "map_oracle",
+                "ransac": {k: ransac[k] for k in ("mask_threshold", "reproj_threshold")},
+                "checkpoints": results,
+                "median_over_checkpoints": {
+                    name: statistics.median(r[name]["add_s@0.1d"] for r in results.values()) for name in METHODS
+                },
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
