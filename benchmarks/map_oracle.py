@@ -36,11 +36,10 @@ import json
 import os
 import statistics
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import torch
-from ransac_params import checkpoint_data, default_ransac
+from ransac_params import check_checkpoints, checkpoint_data, default_ransac
 
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
 from pppkit.pnp import dense_ransac_pnp
@@ -124,9 +123,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    for path in args.checkpoints:
-        if not Path(path).is_file():
-            parser.error(f"checkpoint not found: {path}")
+    check_checkpoints(parser, args.checkpoints)
     ransac = default_ransac()
     for key, value in (("mask_threshold", args.mask_threshold), ("reproj_threshold", args.reproj_threshold)):
         if value is not None:

@@ -47,6 +47,13 @@ def default_ransac() -> dict[str, Any]:
         return OmegaConf.to_container(compose("eval", ["ckpt=unused"]).pnp.ransac, resolve=True)
 
 
+def check_checkpoints(parser: argparse.ArgumentParser, paths: Sequence[str]) -> None:
+    """Exit through ``parser`` naming the first of ``paths`` that is not a file."""
+    for path in paths:
+        if not Path(path).is_file():
+            parser.error(f"checkpoint not found: {path}")
+
+
 def checkpoint_data(path: str) -> tuple[torch.nn.Module, Any]:
     """The checkpoint's network (eval mode) and its run's data module, validation and test set up (the data and ROI ``pppkit-eval`` reads)."""
     overrides = [f"ckpt={path}"]
@@ -100,9 +107,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    for path in args.checkpoints:
-        if not Path(path).is_file():
-            parser.error(f"checkpoint not found: {path}")
+    check_checkpoints(parser, args.checkpoints)
 
     default = default_ransac()
     grid = {
