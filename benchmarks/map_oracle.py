@@ -21,7 +21,9 @@ them), ADD(-S)@0.1d (%), the median rotation error (degrees) and the median tran
 - ``ransac_gt``: both ground truth: the classical solver's ceiling at this map size and these thresholds.
 
 It also reports the NOCS error of the prediction on the covered cells (``nocs_error_mm``: mean and
-median distance in the object frame, NOCS difference times the object's extents). RANSAC-PnP runs
+median distance in the object frame, NOCS difference times the object's extents) and Patch-PnP's
+translation error split into depth and lateral parts (``patch_translation_mm``: medians of the
+error along the camera's z axis and of the error in x, y). RANSAC-PnP runs
 with the configured setting (``conf/pnp/patch.yaml``) unless ``--mask-threshold`` /
 ``--reproj-threshold`` are given.
 
@@ -72,6 +74,8 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
     net, dm = checkpoint_data(path)
     evaluator = PoseEvaluator(methods=METHODS, bop_errors=False)
     errors_mm: list[torch.Tensor] = []
+    depth_mm: list[torch.Tensor] = []
+    lateral_mm: list[torch.Tensor] = []
     for batch in dm.test_dataloader():
         maps = net.maps(batch)
         everyone = torch.ones(batch["quad"].shape[0], dtype=torch.bool)
@@ -93,6 +97,9 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         ):
             poses[name] = dense_ransac_pnp(nocs, mask, batch["extents"], *frame, **ransac)
         targets = PoseTargets.from_batch(batch)
+        t_error = 1000.0 * (poses["patch"].t - batch["t"])
+        depth_mm.append(t_error[:, 2].abs())
+        lateral_mm.append(torch.linalg.vector_norm(t_error[:, :2], dim=1))
         for name, result in poses.items():
             evaluator.update(name, PoseEstimates.from_result(result), targets)
         covered = batch["mask"][:, 0] > 0.5
@@ -111,6 +118,10 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         },
         "rois": methods["patch"]["mean"]["n"],
         "nocs_error_mm": {"mean": round(float(errors.mean()), 1), "median": round(float(errors.median()), 1)},
+        "patch_translation_mm": {
+            "depth_median": round(float(torch.cat(depth_mm).nanmedian()), 1),
+            "lateral_median": round(float(torch.cat(lateral_mm).nanmedian()), 1),
+        },
         "covered_cells": int(errors.numel()),
     }
 
