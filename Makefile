@@ -33,8 +33,11 @@ lint: $(STAMP)
 	$(PY) -m ruff check pppkit tests benchmarks examples
 	$(PY) -m ruff format --check pppkit tests benchmarks examples
 
+# these read what a user made first: trained checkpoints (ransac_params, map_oracle) or a rendered dataset (patch_pnp_head)
+BENCH_WITH_INPUTS := benchmarks/ransac_params.py benchmarks/map_oracle.py benchmarks/patch_pnp_head.py
+
 bench: $(STAMP)
-	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
+	for b in $(filter-out $(BENCH_WITH_INPUTS),$(wildcard benchmarks/*.py)); do $(PY) $$b || exit 1; done
 
 clean:
 	rm -rf $(VENV) outputs multirun .pytest_cache
