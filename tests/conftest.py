@@ -7,7 +7,10 @@ process outlives it (a timed-out DDP or render test takes its workers down).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
+import signal
 import sys
 from pathlib import Path
 
@@ -24,7 +27,9 @@ def stop_children(grace: float = 2.0) -> list[int]:
     for child in children:
         child.join(grace)
         if child.is_alive():
-            child.kill()
+            # by pid: a loky worker's Popen has no kill() (AttributeError at teardown)
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child.pid, signal.SIGKILL)
             child.join(grace)
     return [c.pid for c in children]
 
