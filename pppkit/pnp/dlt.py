@@ -24,6 +24,34 @@ def _project(R: Tensor, t: Tensor, points_3d: Tensor, K: Tensor) -> tuple[Tensor
     return cam, project_points(cam, K)[0]
 
 
+def pixel_jacobian(cam: Tensor, K: Tensor) -> tuple[Tensor, Tensor]:
+    """Jacobian of the pixel :math:`(u, v)` with respect to the camera-frame point, and which points are in front.
+
+    With :math:`u = (f_x x + s y) / z + c_x`, :math:`v = f_y y / z + c_y` (``K`` upper triangular).
+    Points at or behind :math:`z = 10^{-9}` get the Jacobian of :math:`z = 1` and ``False``.
+
+    Args:
+        cam: camera-frame points of shape :math:`(B, N, 3)`.
+        K: intrinsics of shape :math:`(B, 3, 3)`.
+
+    Returns:
+        The Jacobian of shape :math:`(B, N, 2, 3)` and the in-front flags of shape :math:`(B, N)`.
+    """
+    fx, skew, fy = K[:, 0, 0, None], K[:, 0, 1, None], K[:, 1, 1, None]
+    x, y, z = cam.unbind(-1)
+    in_front = z > 1e-9
+    z = torch.where(in_front, z, torch.ones_like(z))
+    zero = torch.zeros_like(z)
+    jac = torch.stack(
+        (
+            torch.stack((fx / z, skew / z, -(fx * x + skew * y) / z**2), dim=-1),
+            torch.stack((zero, fy / z, -fy * y / z**2), dim=-1),
+        ),
+        dim=-2,
+    )
+    return jac, in_front
+
+
 def reprojection_errors(R: Tensor, t: Tensor, points_3d: Tensor, points_2d: Tensor, K: Tensor) -> Tensor:
     """Pixel distances between projected model points and their observations.
 
@@ -92,23 +120,12 @@ def gauss_newton_refine(
     check_shape(K, "K", ("B", 3, 3))
     check_batch({"R": R, "t": t, "points_3d": points_3d, "K": K})
     w2 = torch.ones_like(points_3d[..., 0]) if weights is None else weights.to(points_3d) ** 2
-    fx, skew, fy = K[:, 0, 0, None], K[:, 0, 1, None], K[:, 1, 1, None]
     eye6 = torch.eye(6, dtype=points_3d.dtype, device=points_3d.device)
     for _ in range(steps):
         cam, proj = _project(R, t, points_3d, K)
         err = proj - points_2d  # (B, N, 2)
-        x, y, z = cam.unbind(-1)
-        in_front = z > 1e-9
-        z = torch.where(in_front, z, torch.ones_like(z))
-        zero = torch.zeros_like(z)
-        # d(u, v)/d(camera point), u = (fx x + skew y) / z + cx, v = fy y / z + cy
-        j_cam = torch.stack(
-            (
-                torch.stack((fx / z, skew / z, -(fx * x + skew * y) / z**2), dim=-1),
-                torch.stack((zero, fy / z, -fy * y / z**2), dim=-1),
-            ),
-            dim=-2,
-        )  # (B, N, 2, 3)
+        j_cam, in_front = pixel_jacobian(cam, K)
+        zero = torch.zeros_like(cam[..., 0])
         rx, ry, rz = (cam - t[:, None, :]).unbind(-1)  # R X
         # d(camera point)/d(omega) = -[R X]_x for the left update exp([omega]_x) R
         minus_skew = torch.stack(

@@ -11,7 +11,7 @@ import torch
 from torch import Tensor
 
 from pppkit._checks import check_batch, check_floating, check_shape
-from pppkit.geometry import roi_pixel_grid
+from pppkit.pnp.dense import dense_correspondences
 from pppkit.pnp.result import PoseResult
 
 __all__ = ["ransac_pnp", "dense_ransac_pnp", "PNP_METHODS", "USAC_METHODS"]
@@ -233,16 +233,11 @@ def dense_ransac_pnp(
         >>> bool(res.success), torch.allclose(res.t, t, atol=1e-6)
         (True, True)
     """
-    check_shape(nocs, "nocs", ("B", 3, "s", "s"))
+    points_3d, points_2d = dense_correspondences(nocs, extents, roi_center, roi_size)
     size = nocs.shape[-1]
-    if nocs.shape[-2] != size:
-        raise ValueError(f"nocs must be square (B, 3, s, s), got {tuple(nocs.shape)}")
     check_shape(mask, "mask", (nocs.shape[0], 1, size, size))
-    check_shape(extents, "extents", ("B", 3))
-    check_batch({"nocs": nocs, "extents": extents, "K": K, "roi_center": roi_center, "roi_size": roi_size})
+    check_batch({"nocs": nocs, "K": K})
     if not 0.0 <= mask_threshold < 1.0:
         raise ValueError(f"mask_threshold must be in [0, 1) (pnp.ransac.mask_threshold), got {mask_threshold}")
-    points_3d = ((nocs - 0.5) * extents[:, :, None, None]).flatten(2).transpose(1, 2)
-    points_2d = roi_pixel_grid(roi_center.to(nocs), roi_size.to(nocs), size).flatten(2).transpose(1, 2)
     valid = (mask > mask_threshold).flatten(1)
     return ransac_pnp(points_3d, points_2d, K, valid, **ransac_kwargs)

@@ -12,7 +12,7 @@ from torch import Tensor
 from pppkit.config import plain, with_defaults
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.inference.rois import METHODS, predict_rois
-from pppkit.losses import GeometryLoss, PoseLoss
+from pppkit.losses import GeometryLoss, PoseLoss, TranslationFitLoss
 from pppkit.metrics import PoseEvaluator
 from pppkit.models import PoseModel, PoseOutput
 from pppkit.training.schedules import build_optimizer, build_scheduler
@@ -109,7 +109,7 @@ class PPPLitModule(L.LightningModule):
                 "roi": None if roi is None else dict(roi),
                 "optim": with_defaults(optim, PAPER_OPTIMIZER),
                 "scheduler": with_defaults(scheduler, PAPER_SCHEDULER),
-                "loss": {"pose": {}, "geometry": {}, **dict(loss or {})},
+                "loss": {"pose": {}, "geometry": {}, "translation_fit": {}, **dict(loss or {})},
                 "pnp": {"primary": "patch", "methods": list(METHODS), "ransac": {}, **dict(pnp or {})},
                 "data": None if data is None else dict(data),
                 "teacher": {"steps": 0, **dict(teacher or {})},
@@ -126,6 +126,7 @@ class PPPLitModule(L.LightningModule):
         self.net = model
         self.pose_loss = PoseLoss(**hp["loss"]["pose"])
         self.geometry_loss = GeometryLoss(**hp["loss"]["geometry"])
+        self.translation_fit_loss = TranslationFitLoss(**hp["loss"]["translation_fit"])
         names = {int(o["obj_id"]): str(o["name"]) for o in hp["objects"]}
         self.val_metrics = PoseEvaluator(methods=tuple(hp["pnp"]["methods"]), object_names=names or None)
 
@@ -182,6 +183,9 @@ class PPPLitModule(L.LightningModule):
                 batch.get("sym_R"),
             )
             total, terms = total + pose_total, {**pose_terms, **terms}
+        if self.translation_fit_loss.weight > 0:
+            terms["t_fit"] = self.translation_fit_loss(out.nocs, batch)
+            total = total + self.translation_fit_loss.weight * terms["t_fit"]
         return total, terms
 
     def training_step(self, batch: Mapping[str, Tensor], batch_idx: int) -> Tensor:
