@@ -2,9 +2,9 @@ import pytest
 import torch
 from lit_support import BoxDataModule, compose
 
+from pppkit.config import instantiate_config
 from pppkit.geometry import render_box_nocs
 from pppkit.losses import TranslationFitLoss, translation_fit_loss
-from pppkit.config import instantiate_config
 from pppkit.training import PPPLitModule
 
 D = torch.float64

@@ -120,4 +120,6 @@ def test_hybrid_uses_the_cells_ransac_uses_and_fails_without_cells():
     )
     assert not empty.success.any() and empty.t.isnan().all() and int(empty.inliers[0]) == 0
     with pytest.raises(ValueError, match="mask_threshold"):
-        dense_fit_translation(egocentric_to_allocentric(R, t), t, nocs, mask, extents, K, center, size, mask_threshold=1.0)
+        dense_fit_translation(
+            egocentric_to_allocentric(R, t), t, nocs, mask, extents, K, center, size, mask_threshold=1.0
+        )
