@@ -14,6 +14,9 @@ them), ADD(-S)@0.1d (%), the median rotation error (degrees) and the median tran
 - ``patch_R_gt_t`` / ``patch_t_gt_R``: Patch-PnP's rotation with the ground-truth translation, and
   its translation with the ground-truth rotation (on the predicted maps): which half of the pose
   the ADD(-S) misses come from;
+- ``hybrid`` / ``hybrid_gt_nocs``: Patch-PnP's rotation with the translation fitted to the predicted
+  (or the ground-truth) NOCS inside the predicted mask (:func:`~pppkit.pnp.dense_fit_translation`,
+  its defaults): whether the NOCS give a better translation than the head for the head's rotation;
 - ``ransac``: RANSAC-PnP on the predicted NOCS inside the predicted mask (the evaluation's figure);
 - ``ransac_gt_mask``: the predicted NOCS inside the ground-truth mask (its coverage in place of the
   predicted probability);
@@ -44,7 +47,7 @@ import torch
 from ransac_params import check_checkpoints, checkpoint_data, default_ransac
 
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
-from pppkit.pnp import dense_ransac_pnp
+from pppkit.pnp import dense_fit_translation, dense_ransac_pnp
 from pppkit.training import teacher_maps
 
 METHODS = (
@@ -53,6 +56,8 @@ METHODS = (
     "patch_gt",
     "patch_R_gt_t",
     "patch_t_gt_R",
+    "hybrid",
+    "hybrid_gt_nocs",
     "ransac",
     "ransac_gt_mask",
     "ransac_gt_nocs",
@@ -89,6 +94,11 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         poses["patch_R_gt_t"] = _Patch(poses["patch"].R, batch["t"].to(poses["patch"].t.dtype))
         poses["patch_t_gt_R"] = _Patch(batch["R"].to(poses["patch"].R.dtype), poses["patch"].t)
         predicted_mask = torch.sigmoid(maps.mask_logits)
+        head = net.head(maps, batch)
+        for name, nocs in (("hybrid", maps.nocs), ("hybrid_gt_nocs", batch["nocs"])):
+            poses[name] = dense_fit_translation(
+                head.R_allo, poses["patch"].t, nocs, predicted_mask, batch["extents"], *frame
+            )
         for name, nocs, mask in (
             ("ransac", maps.nocs, predicted_mask),
             ("ransac_gt_mask", maps.nocs, batch["mask"]),

@@ -31,14 +31,15 @@ def translation_fit_loss(
     *,
     mask_threshold: float = 0.5,
     steps: int = 2,
+    max_error: float = 1.0,
 ) -> Tensor:
     r"""Mean over ROIs of :math:`\|\hat t - t\| / \max e`, with :math:`\hat t` the translation that
     reprojects the predicted NOCS onto their cells under the true rotation ``R``.
 
     The cells with ground-truth coverage above ``mask_threshold`` count, each weighted by its
-    coverage; ROIs where the fit fails (fewer than 2 such cells, a singular system or a solution
-    behind the camera, as NOCS far from the truth can give early in training) are left out, and
-    the loss is 0 when every ROI is.
+    coverage. ROIs where the fit fails (fewer than 2 such cells, a singular system or a solution
+    behind the camera) or misses by ``max_error`` largest extents or more (NOCS far from the truth,
+    early in training: the NOCS L1 trains those) are left out, and the loss is 0 when every ROI is.
 
     Args:
         nocs_pred: predicted NOCS of shape :math:`(B, 3, s, s)`.
@@ -51,6 +52,7 @@ def translation_fit_loss(
         roi_size: ROI sides of shape :math:`(B,)`.
         mask_threshold: least coverage of a cell that counts, in ``[0, 1)``.
         steps: Gauss–Newton steps of the fit (see :func:`~pppkit.pnp.fit_translation`).
+        max_error: ROIs whose fit misses by this many largest extents or more are left out.
 
     Returns:
         scalar (units of the largest extent).
@@ -77,11 +79,15 @@ def translation_fit_loss(
     points_3d, points_2d = dense_correspondences(nocs_pred, extents, roi_center, roi_size)
     coverage = mask_gt.flatten(1).to(points_3d)
     weights = torch.where(coverage > mask_threshold, coverage, torch.zeros_like(coverage))
-    fitted = fit_translation(R, points_3d, points_2d, K, weights, steps=steps)
-    error = torch.linalg.vector_norm(fitted - t.to(fitted), dim=1) / extents.to(fitted).amax(dim=1)
-    solved = torch.isfinite(error)
-    # where() on both sides keeps NaN out of the gradient of the left-out ROIs
-    return torch.where(solved, error, torch.zeros_like(error)).sum() / solved.sum().clamp_min(1)
+    scale = extents.to(points_3d).amax(dim=1)
+    t = t.to(points_3d)
+    with torch.no_grad():  # which ROIs the fit solves: only those enter the graph (a failed solve's backward is NaN)
+        probe = fit_translation(R, points_3d, points_2d, K, weights, steps=steps)
+        use = torch.isfinite(probe).all(1) & (torch.linalg.vector_norm(probe - t, dim=1) < max_error * scale)
+    if not bool(use.any()):
+        return nocs_pred.sum() * 0.0
+    fitted = fit_translation(R[use], points_3d[use], points_2d[use], K[use], weights[use], steps=steps)
+    return (torch.linalg.vector_norm(fitted - t[use], dim=1) / scale[use]).mean()
 
 
 class TranslationFitLoss(nn.Module):
@@ -91,17 +97,23 @@ class TranslationFitLoss(nn.Module):
         weight: weight of the term in the total loss.
         mask_threshold: least ground-truth coverage of a cell that counts.
         steps: Gauss–Newton steps of the fit.
+        max_error: ROIs whose fit misses by this many largest extents or more are left out.
 
     Example:
         >>> TranslationFitLoss(weight=1.0)
-        TranslationFitLoss(weight=1.0, mask_threshold=0.5, steps=2)
+        TranslationFitLoss(weight=1.0, mask_threshold=0.5, steps=2, max_error=1.0)
     """
 
-    def __init__(self, weight: float = 0.0, mask_threshold: float = 0.5, steps: int = 2) -> None:
+    def __init__(
+        self, weight: float = 0.0, mask_threshold: float = 0.5, steps: int = 2, max_error: float = 1.0
+    ) -> None:
         super().__init__()
         if weight < 0:
             raise ValueError(f"weight must be >= 0, got {weight}")
+        if not max_error > 0:
+            raise ValueError(f"max_error must be > 0, got {max_error}")
         self.weight, self.mask_threshold, self.steps = float(weight), float(mask_threshold), int(steps)
+        self.max_error = float(max_error)
 
     def forward(self, nocs_pred: Tensor, batch: dict[str, Tensor]) -> Tensor:
         """The unweighted term from a ROI batch's ``mask``, ``extents``, ``R``, ``t``, ``K``, ``roi_center``, ``roi_size``."""
@@ -116,7 +128,8 @@ class TranslationFitLoss(nn.Module):
             batch["roi_size"],
             mask_threshold=self.mask_threshold,
             steps=self.steps,
+            max_error=self.max_error,
         )
 
     def extra_repr(self) -> str:
-        return f"weight={self.weight}, mask_threshold={self.mask_threshold}, steps={self.steps}"
+        return f"weight={self.weight}, mask_threshold={self.mask_threshold}, steps={self.steps}, max_error={self.max_error}"

@@ -98,19 +98,20 @@ def fit_translation(
     ray = homogeneous @ inverse_3x3(K).transpose(1, 2)
     a, b = ray[..., 0] / ray[..., 2], ray[..., 1] / ray[..., 2]
     c1, c2 = a * Y[..., 2] - Y[..., 0], b * Y[..., 2] - Y[..., 1]
-    one, zero = torch.ones_like(a), torch.zeros_like(a)
-    # rows of A_i^T A_i and A_i^T c_i for A_i = [[1, 0, -a], [0, 1, -b]]
-    AtA = torch.stack(
-        (torch.stack((one, zero, -a), -1), torch.stack((zero, one, -b), -1), torch.stack((-a, -b, a * a + b * b), -1)),
+    # Σ w A_i^T A_i and Σ w A_i^T c_i for A_i = [[1, 0, -a_i], [0, 1, -b_i]], from weighted sums
+    sw, swa, swb = weights.sum(1), (weights * a).sum(1), (weights * b).sum(1)
+    swr = (weights * (a * a + b * b)).sum(1)
+    zero = torch.zeros_like(sw)
+    H = torch.stack(
+        (torch.stack((sw, zero, -swa), -1), torch.stack((zero, sw, -swb), -1), torch.stack((-swa, -swb, swr), -1)),
         dim=-2,
     )
-    Atc = torch.stack((c1, c2, -a * c1 - b * c2), dim=-1)
-    w = weights[..., None]
-    H = (AtA * w[..., None]).sum(1)
+    wc1, wc2 = (weights * c1).sum(1), (weights * c2).sum(1)
+    Atc = torch.stack((wc1, wc2, -(weights * (a * c1 + b * c2)).sum(1)), dim=-1)
     ok = ((weights > 0).sum(1) >= _MIN_POINTS) & (
         torch.linalg.det(H).abs() > 1e-12 * H.diagonal(dim1=1, dim2=2).sum(1) ** 3
     )
-    t, ok = _solve3(H, (Atc * w).sum(1), ok)
+    t, ok = _solve3(H, Atc, ok)
     for _ in range(steps):
         cam = Y + t[:, None, :]
         jac, in_front = pixel_jacobian(cam, K)
@@ -119,9 +120,10 @@ def fit_translation(
         if robust_px is not None:
             norm = torch.linalg.vector_norm(err, dim=-1).clamp_min(1e-12)
             step_w = step_w * torch.where(norm > robust_px, robust_px / norm, torch.ones_like(norm))
-        jtw = jac.transpose(-1, -2) * step_w[..., None, None]  # (B, N, 3, 2)
-        H = (jtw @ jac).sum(1)
-        step, ok = _solve3(H, (jtw @ err[..., None]).sum(1)[..., 0], ok & torch.isfinite(H).flatten(1).all(1))
+        jw = jac * step_w[..., None, None]  # (B, N, 2, 3); einsum contracts points and pixels in one product
+        H = torch.einsum("bnki,bnkj->bij", jw, jac)
+        g = torch.einsum("bnki,bnk->bi", jw, err)
+        step, ok = _solve3(H, g, ok & torch.isfinite(H).flatten(1).all(1))
         t = t - torch.where(ok[:, None], step, torch.zeros_like(step))
     ok = ok & torch.isfinite(t).all(1) & (t[:, 2] > 0)
     return torch.where(ok[:, None], t, torch.full_like(t, float("nan")))

@@ -47,6 +47,21 @@ def test_the_true_rotation_matters_and_empty_rois_are_left_out():
     assert float(none) == 0.0
 
 
+def test_failed_and_far_fits_are_left_out_with_finite_gradients():
+    # k = -1 reflects the model points: the fit is -t, behind the camera; k = 0.2 misses by 3 extents
+    nocs, mask, e, R, t, K, center, size = _scene()
+    good = 0.5 + 0.9 * (nocs - 0.5)
+    for bad_k in (-1.0, 0.2):
+        maps = torch.cat((good, 0.5 + bad_k * (nocs - 0.5))).requires_grad_(True)
+        rest = [torch.cat((x, x)) for x in (mask, e, R, t, K, center, size)]
+        loss = translation_fit_loss(maps, *rest)
+        assert float(loss) == pytest.approx(0.1 * float(t.norm()) / float(e.max()), rel=1e-6)
+        loss.backward()
+        assert torch.isfinite(maps.grad).all() and maps.grad[1].abs().max() == 0 and maps.grad[0].abs().max() > 0
+    far = translation_fit_loss(0.5 + 0.2 * (nocs - 0.5), mask, e, R, t, K, center, size, max_error=4.0)
+    assert float(far) == pytest.approx(0.8 * float(t.norm()) / float(e.max()), rel=1e-6)
+
+
 def test_translation_fit_loss_gradcheck():
     nocs, mask, e, R, t, K, center, size = _scene()
     cut = 0.5 + 0.95 * (nocs - 0.5)
@@ -58,6 +73,8 @@ def test_translation_fit_loss_gradcheck():
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="weight must be >= 0"):
         TranslationFitLoss(weight=-1.0)
+    with pytest.raises(ValueError, match="max_error"):
+        TranslationFitLoss(max_error=0.0)
     nocs, mask, e, R, t, K, center, size = _scene()
     with pytest.raises(ValueError, match="mask_threshold"):
         translation_fit_loss(nocs, mask, e, R, t, K, center, size, mask_threshold=1.0)
@@ -72,7 +89,8 @@ def test_the_training_loss_has_the_term_only_when_weighted():
     net = instantiate_config(compose("train", ["model/size=tiny"]).model)
     off = PPPLitModule(net)
     on = PPPLitModule(net, loss={"translation_fit": {"weight": 2.0}})
-    out = net(batch)
+    # an untrained net's NOCS miss by more than max_error everywhere: give it shrunk true NOCS
+    out = net(batch)._replace(nocs=0.5 + 0.9 * (batch["nocs"] - 0.5))
     total_off, terms_off = off.compute_loss(out, batch)
     total_on, terms_on = on.compute_loss(out, batch)
     assert "t_fit" not in terms_off and float(terms_on["t_fit"]) > 0
