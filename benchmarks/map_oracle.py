@@ -17,6 +17,9 @@ them), ADD(-S)@0.1d (%), the median rotation error (degrees) and the median tran
 - ``hybrid`` / ``hybrid_gt_nocs``: Patch-PnP's rotation with the translation fitted to the predicted
   (or the ground-truth) NOCS inside the predicted mask (:func:`~pppkit.pnp.dense_fit_translation`,
   its defaults): whether the NOCS give a better translation than the head for the head's rotation;
+- ``patch_refined`` / ``patch_refined_gt_nocs``: Patch-PnP's pose refined by 5 Gauss–Newton steps
+  on the reprojection error of the predicted (or ground-truth) NOCS inside the predicted mask, each
+  cell weighted by its predicted coverage (:func:`~pppkit.pnp.gauss_newton_refine`);
 - ``ransac``: RANSAC-PnP on the predicted NOCS inside the predicted mask (the evaluation's figure);
 - ``ransac_gt_mask``: the predicted NOCS inside the ground-truth mask (its coverage in place of the
   predicted probability);
@@ -24,7 +27,9 @@ them), ADD(-S)@0.1d (%), the median rotation error (degrees) and the median tran
 - ``ransac_gt``: both ground truth: the classical solver's ceiling at this map size and these thresholds.
 
 It also reports the NOCS error of the prediction on the covered cells (``nocs_error_mm``: mean and
-median distance in the object frame, NOCS difference times the object's extents) and Patch-PnP's
+median distance in the object frame, NOCS difference times the object's extents), the slope of the
+predicted against the true NOCS per model axis on those cells (``nocs_slope``: least squares through
+the box centre; below 1, the predicted model points are shrunk along that axis) and Patch-PnP's
 translation error split into depth and lateral parts (``patch_translation_mm``: medians of the
 error along the camera's z axis and of the error in x, y). RANSAC-PnP runs
 with the configured setting (``conf/pnp/patch.yaml``) unless ``--mask-threshold`` /
@@ -47,7 +52,7 @@ import torch
 from ransac_params import check_checkpoints, checkpoint_data, default_ransac
 
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
-from pppkit.pnp import dense_fit_translation, dense_ransac_pnp
+from pppkit.pnp import dense_correspondences, dense_fit_translation, dense_ransac_pnp, gauss_newton_refine
 from pppkit.training import teacher_maps
 
 METHODS = (
@@ -58,6 +63,8 @@ METHODS = (
     "patch_t_gt_R",
     "hybrid",
     "hybrid_gt_nocs",
+    "patch_refined",
+    "patch_refined_gt_nocs",
     "ransac",
     "ransac_gt_mask",
     "ransac_gt_nocs",
@@ -73,6 +80,12 @@ class _Patch:
         self.success = torch.isfinite(R).flatten(1).all(1) & torch.isfinite(t).all(1)
 
 
+def _unless_empty(R: torch.Tensor, t: torch.Tensor, weights: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """NaN poses (failures) for ROIs without a weighted cell: Gauss-Newton has nothing to refine there."""
+    some = (weights > 0).sum(1) >= 3
+    return R.where(some[:, None, None], torch.nan), t.where(some[:, None], torch.nan)
+
+
 @torch.no_grad()
 def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
     """Every method of :data:`METHODS` on the checkpoint's test ROIs, and the predicted NOCS's error on the covered cells."""
@@ -81,6 +94,7 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
     errors_mm: list[torch.Tensor] = []
     depth_mm: list[torch.Tensor] = []
     lateral_mm: list[torch.Tensor] = []
+    products: list[torch.Tensor] = []
     for batch in dm.test_dataloader():
         maps = net.maps(batch)
         everyone = torch.ones(batch["quad"].shape[0], dtype=torch.bool)
@@ -99,6 +113,13 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
             poses[name] = dense_fit_translation(
                 head.R_allo, poses["patch"].t, nocs, predicted_mask, batch["extents"], *frame
             )
+        for name, nocs in (("patch_refined", maps.nocs), ("patch_refined_gt_nocs", batch["nocs"])):
+            points_3d, points_2d = dense_correspondences(nocs, batch["extents"], batch["roi_center"], batch["roi_size"])
+            coverage = predicted_mask.flatten(1)
+            # gauss_newton_refine's weights scale the residuals: the square root of the coverage weighs the squared errors by it
+            weights = torch.where(coverage > ransac["mask_threshold"], coverage, torch.zeros_like(coverage)).sqrt()
+            R, t = gauss_newton_refine(poses["patch"].R, poses["patch"].t, points_3d, points_2d, batch["K"], weights)
+            poses[name] = _Patch(*_unless_empty(R, t, weights))
         for name, nocs, mask in (
             ("ransac", maps.nocs, predicted_mask),
             ("ransac_gt_mask", maps.nocs, batch["mask"]),
@@ -115,6 +136,8 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         covered = batch["mask"][:, 0] > 0.5
         distance = (((maps.nocs - batch["nocs"]) * batch["extents"][:, :, None, None]) ** 2).sum(1).sqrt()
         errors_mm.append(1000.0 * distance[covered])
+        centred = [(m - 0.5).permute(0, 2, 3, 1)[covered] for m in (maps.nocs, batch["nocs"])]
+        products.append(torch.stack(((centred[0] * centred[1]).sum(0), (centred[1] ** 2).sum(0))))
     methods = evaluator.compute()["methods"]
     errors = torch.cat(errors_mm)
     return {
@@ -133,6 +156,7 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
             "lateral_median": round(float(torch.cat(lateral_mm).nanmedian()), 1),
         },
         "covered_cells": int(errors.numel()),
+        "nocs_slope": [round(float(v), 3) for v in (lambda p: p[0] / p[1])(torch.stack(products).sum(0))],
     }
 
 

@@ -165,3 +165,17 @@ def test_thin_camera_changes_only_the_camera_and_the_roi_and_its_full_run_is_thi
             "model.in_size",
             "model_size.in_size",
         ]
+
+
+def test_thin_translation_changes_only_the_translation_fit_weight_and_its_full_runs_are_thins():
+    runs = _runs("thin_translation")
+    assert list(runs) == [f"{o}-{v}-s0" for o in ("fork", "knife") for v in ("full", "tfit", "tfit_tenth")]
+    thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
+    for obj in ("fork", "knife"):
+        full = runs[f"{obj}-full-s0"]
+        assert full == thin[f"{obj}-full-s0"] and full["loss"]["translation_fit"]["weight"] == 0.0
+        for variant, weight in (("tfit", 1.0), ("tfit_tenth", 0.1)):
+            cfg = runs[f"{obj}-{variant}-s0"]
+            _valid(cfg)
+            assert config_differences(cfg, full) == ["loss.translation_fit.weight"]
+            assert cfg["loss"]["translation_fit"]["weight"] == weight
