@@ -89,7 +89,9 @@ def gauss_newton_refine(
     Minimises :math:`\sum_i w_i^2 \|\pi(K(R X_i + t)) - x_i\|^2` with the analytic Jacobian; each step solves
     the 6×6 normal equations (a tiny relative damping keeps them invertible) and updates
     :math:`R \leftarrow \exp([\omega]_\times) R` (kornia's axis-angle map), :math:`t \leftarrow t + \delta t`.
-    Points behind the camera are given zero weight. ``K`` must be upper triangular (``K[2] = (0, 0, 1)``).
+    Points behind the camera are given zero weight; an element whose normal equations are singular
+    (e.g. fewer than 3 weighted points) keeps its pose for that step instead of failing the batch.
+    ``K`` must be upper triangular (``K[2] = (0, 0, 1)``).
 
     Args:
         R: initial rotations of shape :math:`(B, 3, 3)`.
@@ -142,7 +144,10 @@ def gauss_newton_refine(
         hessian = (jtw @ jac).sum(1)
         gradient = (jtw @ err[..., None]).sum(1)[..., 0]
         damping = 1e-9 * hessian.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-12)
-        delta = -torch.linalg.solve(hessian + damping[:, None, None] * eye6, gradient)
+        delta, info = torch.linalg.solve_ex(hessian + damping[:, None, None] * eye6, -gradient[..., None])
+        # an element whose normal equations are singular (fewer than 3 weighted points) keeps its pose
+        solved = (info == 0)[:, None] & torch.isfinite(delta[..., 0]).all(1, keepdim=True)
+        delta = torch.where(solved, delta[..., 0], torch.zeros_like(delta[..., 0]))
         R = axis_angle_to_rotation_matrix(delta[:, :3]) @ R
         t = t + delta[:, 3:]
     return R, t
