@@ -15,6 +15,7 @@ from torch import Tensor
 from pppkit._checks import check_batch, check_floating, check_shape
 from pppkit.geometry import allocentric_to_egocentric
 from pppkit.geometry.camera import inverse_3x3
+from pppkit.geometry.points import project_points
 from pppkit.pnp.dense import dense_correspondences
 from pppkit.pnp.dlt import pixel_jacobian, reprojection_errors
 from pppkit.pnp.result import PoseResult
@@ -115,7 +116,7 @@ def fit_translation(
     for _ in range(steps):
         cam = Y + t[:, None, :]
         jac, in_front = pixel_jacobian(cam, K)
-        err = reprojection_residuals(cam, points_2d, K)
+        err = project_points(cam, K)[0] - points_2d
         step_w = torch.where(in_front, weights, torch.zeros_like(weights))
         if robust_px is not None:
             norm = torch.linalg.vector_norm(err, dim=-1).clamp_min(1e-12)
@@ -127,12 +128,6 @@ def fit_translation(
         t = t - torch.where(ok[:, None], step, torch.zeros_like(step))
     ok = ok & torch.isfinite(t).all(1) & (t[:, 2] > 0)
     return torch.where(ok[:, None], t, torch.full_like(t, float("nan")))
-
-
-def reprojection_residuals(cam: Tensor, points_2d: Tensor, K: Tensor) -> Tensor:
-    """Pixel residuals :math:`\\pi(K\\,p_i) - x_i` (B, N, 2) of camera-frame points ``cam`` (B, N, 3)."""
-    proj = cam @ K.transpose(1, 2)
-    return proj[..., :2] / proj[..., 2:].clamp_min(1e-9) - points_2d
 
 
 def dense_fit_translation(
