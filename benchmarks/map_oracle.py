@@ -181,7 +181,8 @@ def main() -> None:
                 "ransac": {k: ransac[k] for k in ("mask_threshold", "reproj_threshold")},
                 "checkpoints": results,
                 "median_over_checkpoints": {
-                    name: round(statistics.median(r[name]["add_s@0.1d"] for r in results.values()), 2) for name in METHODS
+                    name: round(statistics.median(r[name]["add_s@0.1d"] for r in results.values()), 2)
+                    for name in METHODS
                 },
             }
         )
