@@ -169,7 +169,9 @@ def test_thin_camera_changes_only_the_camera_and_the_roi_and_its_full_run_is_thi
 
 def test_thin_translation_changes_only_the_translation_fit_weight_and_its_full_runs_are_thins():
     names = [r.name for r in expand_study(_study("thin_translation"))]
-    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", "tfit", "tfit_tenth") for s in (0, 1)]
+    assert names == [
+        f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", "tfit", "tfit_tenth") for s in (0, 1, 2)
+    ]
     runs = _runs("thin_translation", only=tuple(n for n in names if n.endswith("-s0")))
     thin = _runs("thin", only=("fork-full-s0", "knife-full-s0"))
     for obj in ("fork", "knife"):
