@@ -52,7 +52,13 @@ import torch
 from ransac_params import check_checkpoints, checkpoint_data, default_ransac
 
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
-from pppkit.pnp import dense_correspondences, dense_fit_translation, dense_ransac_pnp, gauss_newton_refine
+from pppkit.pnp import (
+    coverage_weights,
+    dense_correspondences,
+    dense_fit_translation,
+    dense_ransac_pnp,
+    gauss_newton_refine,
+)
 from pppkit.training import teacher_maps
 
 METHODS = (
@@ -101,23 +107,22 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         frame = (batch["K"], batch["roi_center"], batch["roi_size"])
         gt_geometry = teacher_maps(maps, batch, everyone)
         gt_all = gt_geometry._replace(mask_logits=torch.logit(batch["mask"].to(maps.mask_logits.dtype), eps=1e-4))
-        poses: dict[str, Any] = {
-            name: _Patch(*net.decode_pose(net.head(inputs, batch), *frame))
+        heads = {
+            name: net.head(inputs, batch)
             for name, inputs in (("patch", maps), ("patch_gt_geometry", gt_geometry), ("patch_gt", gt_all))
         }
+        poses: dict[str, Any] = {name: _Patch(*net.decode_pose(out, *frame)) for name, out in heads.items()}
         poses["patch_R_gt_t"] = _Patch(poses["patch"].R, batch["t"].to(poses["patch"].t.dtype))
         poses["patch_t_gt_R"] = _Patch(batch["R"].to(poses["patch"].R.dtype), poses["patch"].t)
         predicted_mask = torch.sigmoid(maps.mask_logits)
-        head = net.head(maps, batch)
         for name, nocs in (("hybrid", maps.nocs), ("hybrid_gt_nocs", batch["nocs"])):
             poses[name] = dense_fit_translation(
-                head.R_allo, poses["patch"].t, nocs, predicted_mask, batch["extents"], *frame
+                heads["patch"].R_allo, poses["patch"].t, nocs, predicted_mask, batch["extents"], *frame
             )
         for name, nocs in (("patch_refined", maps.nocs), ("patch_refined_gt_nocs", batch["nocs"])):
             points_3d, points_2d = dense_correspondences(nocs, batch["extents"], batch["roi_center"], batch["roi_size"])
-            coverage = predicted_mask.flatten(1)
             # gauss_newton_refine's weights scale the residuals: the square root of the coverage weighs the squared errors by it
-            weights = torch.where(coverage > ransac["mask_threshold"], coverage, torch.zeros_like(coverage)).sqrt()
+            weights = coverage_weights(predicted_mask, ransac["mask_threshold"]).sqrt()
             R, t = gauss_newton_refine(poses["patch"].R, poses["patch"].t, points_3d, points_2d, batch["K"], weights)
             poses[name] = _Patch(*_unless_empty(R, t, weights))
         for name, nocs, mask in (
@@ -140,6 +145,7 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         products.append(torch.stack(((centred[0] * centred[1]).sum(0), (centred[1] ** 2).sum(0))))
     methods = evaluator.compute()["methods"]
     errors = torch.cat(errors_mm)
+    dot, square = torch.stack(products).sum(0)  # per axis: Σ predicted·true and Σ true² of the centred NOCS
     return {
         **{
             name: {
@@ -156,7 +162,7 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
             "lateral_median": round(float(torch.cat(lateral_mm).nanmedian()), 1),
         },
         "covered_cells": int(errors.numel()),
-        "nocs_slope": [round(float(v), 3) for v in (lambda p: p[0] / p[1])(torch.stack(products).sum(0))],
+        "nocs_slope": [round(float(v), 3) for v in dot / square],
     }
 
 

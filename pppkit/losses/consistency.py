@@ -14,7 +14,7 @@ import torch
 from torch import Tensor, nn
 
 from pppkit._checks import check_batch, check_shape
-from pppkit.pnp import dense_correspondences, fit_translation
+from pppkit.pnp import coverage_weights, dense_correspondences, fit_translation
 
 __all__ = ["TranslationFitLoss", "translation_fit_loss"]
 
@@ -74,11 +74,8 @@ def translation_fit_loss(
     check_shape(mask_gt, "mask_gt", (nocs_pred.shape[0], 1, size, size))
     check_shape(t, "t", ("B", 3))
     check_batch({"nocs_pred": nocs_pred, "mask_gt": mask_gt, "R": R, "t": t, "K": K})
-    if not 0.0 <= mask_threshold < 1.0:
-        raise ValueError(f"mask_threshold must be in [0, 1), got {mask_threshold}")
     points_3d, points_2d = dense_correspondences(nocs_pred, extents, roi_center, roi_size)
-    coverage = mask_gt.flatten(1).to(points_3d)
-    weights = torch.where(coverage > mask_threshold, coverage, torch.zeros_like(coverage))
+    weights = coverage_weights(mask_gt, mask_threshold).to(points_3d)
     scale = extents.to(points_3d).amax(dim=1)
     t = t.to(points_3d)
     with torch.no_grad():  # which ROIs the fit solves: only those enter the graph (a failed solve's backward is NaN)

@@ -9,7 +9,7 @@ All solvers return a :class:`PoseResult`; failures are flagged and carry NaN pos
   fixed, differentiable; the hybrid solver (a learned rotation, the translation from the NOCS).
 """
 
-from pppkit.pnp.dense import dense_correspondences
+from pppkit.pnp.dense import coverage_weights, dense_correspondences
 from pppkit.pnp.dlt import dlt_pnp, gauss_newton_refine, pixel_jacobian, reprojection_errors
 from pppkit.pnp.patch_pnp import PATCH_COORDINATES, PatchPnP, PatchPnPOutput
 from pppkit.pnp.ransac import PNP_METHODS, USAC_METHODS, dense_ransac_pnp, ransac_pnp
@@ -23,6 +23,7 @@ __all__ = [
     "PatchPnP",
     "PatchPnPOutput",
     "PoseResult",
+    "coverage_weights",
     "dense_correspondences",
     "dense_fit_translation",
     "dense_ransac_pnp",

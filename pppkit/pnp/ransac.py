@@ -11,7 +11,7 @@ import torch
 from torch import Tensor
 
 from pppkit._checks import check_batch, check_floating, check_shape
-from pppkit.pnp.dense import dense_correspondences
+from pppkit.pnp.dense import coverage_weights, dense_correspondences
 from pppkit.pnp.result import PoseResult
 
 __all__ = ["ransac_pnp", "dense_ransac_pnp", "PNP_METHODS", "USAC_METHODS"]
@@ -237,7 +237,5 @@ def dense_ransac_pnp(
     size = nocs.shape[-1]
     check_shape(mask, "mask", (nocs.shape[0], 1, size, size))
     check_batch({"nocs": nocs, "K": K})
-    if not 0.0 <= mask_threshold < 1.0:
-        raise ValueError(f"mask_threshold must be in [0, 1) (pnp.ransac.mask_threshold), got {mask_threshold}")
-    valid = (mask > mask_threshold).flatten(1)
+    valid = coverage_weights(mask, mask_threshold, "mask_threshold (pnp.ransac.mask_threshold)") > 0
     return ransac_pnp(points_3d, points_2d, K, valid, **ransac_kwargs)

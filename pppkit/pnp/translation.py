@@ -1,8 +1,8 @@
 """Translation from 2D–3D correspondences with the rotation held fixed, and the learned-rotation hybrid solver.
 
-Patch-PnP's rotation is accurate on thin objects where its translation (its depth) is not: with the
-rotation known, the translation is a 3-parameter least-squares problem that the dense NOCS
-determine well (docs/learned-vs-classical.md).
+With the rotation known, the translation is a 3-parameter least-squares problem: a learned head's
+rotation can be combined with the translation the dense NOCS give. What that gives on the thin
+metals, where Patch-PnP's depth is its largest error: docs/results.md.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pppkit._checks import check_batch, check_floating, check_shape
 from pppkit.geometry import allocentric_to_egocentric
 from pppkit.geometry.camera import inverse_3x3
 from pppkit.geometry.points import project_points
-from pppkit.pnp.dense import dense_correspondences
+from pppkit.pnp.dense import coverage_weights, dense_correspondences
 from pppkit.pnp.dlt import pixel_jacobian, reprojection_errors
 from pppkit.pnp.result import PoseResult
 
@@ -191,13 +191,10 @@ def dense_fit_translation(
     size = nocs.shape[-1]
     check_shape(mask, "mask", (nocs.shape[0], 1, size, size))
     check_batch({"R_allo": R_allo, "t_init": t_init, "nocs": nocs, "K": K})
-    if not 0.0 <= mask_threshold < 1.0:
-        raise ValueError(f"mask_threshold must be in [0, 1) (pnp.hybrid.mask_threshold), got {mask_threshold}")
     if rounds < 1:
         raise ValueError(f"rounds must be >= 1, got {rounds}")
     start = time.perf_counter()
-    coverage = mask.flatten(1).to(points_3d)
-    weights = torch.where(coverage > mask_threshold, coverage, torch.zeros_like(coverage))
+    weights = coverage_weights(mask, mask_threshold).to(points_3d)
     t = t_init.to(points_3d)
     for _ in range(rounds):
         # a failed fit stays NaN: its rotation is NaN too and the next fit fails as well
