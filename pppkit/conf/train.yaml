@@ -19,7 +19,7 @@ defaults:
 
 seed: 0
 loss:                  # kwargs of pppkit.losses.PoseLoss / GeometryLoss (term weights; the paper's are all 1)
-  pose: {w_rot: 1.0, w_center: 1.0, w_z: 1.0, closest: loss}
+  pose: {w_rot: 1.0, w_center: 1.0, w_z: 1.0, closest: loss, depth: absolute}   # depth: absolute | relative (L_z)
   geometry: {w_mask: 1.0, w_nocs: 1.0, w_normals: 1.0, mask_kind: l1}
   translation_fit: {weight: 0.0, mask_threshold: 0.5, steps: 2}   # TranslationFitLoss: the NOCS's translation under the true rotation; 0 = off
 teacher:               # Patch-PnP sees ground-truth NOCS/normals for a share 1 - step/steps of the samples

@@ -134,12 +134,24 @@ def point_matching_loss(
     return (per_sample / scale).mean()
 
 
-def center_depth_loss(site_pred: Tensor, site_gt: Tensor) -> tuple[Tensor, Tensor]:
-    r"""SITE losses ``L_center = ‖(δx̂ − δx, δŷ − δy)‖₁`` and ``L_z = |δẑ − δz|``, batch means.
+#: How :func:`center_depth_loss` measures the depth error (see its docstring).
+DEPTH_ERRORS = ("absolute", "relative")
+
+
+def center_depth_loss(site_pred: Tensor, site_gt: Tensor, depth: str = "absolute") -> tuple[Tensor, Tensor]:
+    r"""SITE losses ``L_center = ‖(δx̂ − δx, δŷ − δy)‖₁`` and ``L_z``, batch means.
+
+    ``depth="absolute"`` (the paper's) is ``L_z = |δẑ − δz|``. ``"relative"`` is
+    ``L_z = |δẑ − δz| / δz``, which is the relative error of the decoded depth, ``|t̂_z − t_z| / t_z``,
+    because :math:`t_z = r\,\delta_z` with the ROI's zoom ratio :math:`r`. The absolute form
+    weighs every ROI's δz error alike, but a δz error becomes a depth error :math:`r` times as
+    large. A thin object seen along its length has a small box and a large zoom ratio, so the
+    absolute form under-weighs exactly the ROIs whose depth it gets most wrong.
 
     Args:
         site_pred: predicted SITE (B, 3) = (δx, δy, δz).
-        site_gt: ground-truth SITE (B, 3).
+        site_gt: ground-truth SITE (B, 3); with ``depth="relative"`` every δz must be > 0.
+        depth: ``"absolute"`` or ``"relative"`` (above).
 
     Returns:
         ``(L_center, L_z)`` scalars.
@@ -148,11 +160,23 @@ def center_depth_loss(site_pred: Tensor, site_gt: Tensor) -> tuple[Tensor, Tenso
         >>> c, z = center_depth_loss(torch.tensor([[0.1, -0.2, 3.0]]), torch.tensor([[0.0, 0.0, 2.5]]))
         >>> round(float(c), 6), round(float(z), 6)
         (0.3, 0.5)
+        >>> _, z = center_depth_loss(torch.tensor([[0.1, -0.2, 3.0]]), torch.tensor([[0.0, 0.0, 2.5]]), "relative")
+        >>> round(float(z), 6)
+        0.2
     """
     check_shape(site_pred, "site_pred", (None, 3))
     check_shape(site_gt, "site_gt", (site_pred.shape[0], 3))
+    if depth not in DEPTH_ERRORS:
+        raise ValueError(f"depth must be one of {DEPTH_ERRORS} (loss.pose.depth), got {depth!r}")
     diff = (site_pred - site_gt).abs()
-    return diff[:, :2].sum(-1).mean(), diff[:, 2].mean()
+    z = diff[:, 2]
+    if depth == "relative":
+        if bool((site_gt[:, 2] <= 0).any()):
+            raise ValueError(
+                f"a relative depth loss needs every ground-truth δz > 0, got min {site_gt[:, 2].min().item():.4g}"
+            )
+        z = z / site_gt[:, 2]
+    return diff[:, :2].sum(-1).mean(), z.mean()
 
 
 class PoseLoss(nn.Module):
@@ -163,6 +187,8 @@ class PoseLoss(nn.Module):
         w_center: weight of the SITE centre loss.
         w_z: weight of the SITE depth loss.
         closest: symmetric ground-truth choice of :func:`point_matching_loss` (``"loss"`` or ``"rotation"``).
+        depth: the depth error of ``L_z``, ``"absolute"`` (the paper's) or ``"relative"``
+            (:func:`center_depth_loss`).
 
     Returns from ``forward``: ``(total scalar, {"rot", "center", "z"} scalars)``; the terms are
     unweighted, the total weighted.
@@ -176,12 +202,21 @@ class PoseLoss(nn.Module):
         (0.0, ['center', 'rot', 'z'])
     """
 
-    def __init__(self, w_rot: float = 1.0, w_center: float = 1.0, w_z: float = 1.0, closest: str = "loss") -> None:
+    def __init__(
+        self,
+        w_rot: float = 1.0,
+        w_center: float = 1.0,
+        w_z: float = 1.0,
+        closest: str = "loss",
+        depth: str = "absolute",
+    ) -> None:
         super().__init__()
         if closest not in ("loss", "rotation"):
             raise ValueError(f"closest must be 'loss' or 'rotation', got {closest!r}")
+        if depth not in DEPTH_ERRORS:
+            raise ValueError(f"depth must be one of {DEPTH_ERRORS} (loss.pose.depth), got {depth!r}")
         self.w_rot, self.w_center, self.w_z = float(w_rot), float(w_center), float(w_z)
-        self.closest = closest
+        self.closest, self.depth = closest, depth
 
     def forward(
         self,
@@ -195,9 +230,9 @@ class PoseLoss(nn.Module):
     ) -> tuple[Tensor, dict[str, Tensor]]:
         """Compute the weighted pose loss (shapes as in :func:`point_matching_loss` and :func:`center_depth_loss`)."""
         rot = point_matching_loss(R_pred, R_gt, points, sym_R, extents=extents, closest=self.closest)
-        center, z = center_depth_loss(site_pred, site_gt)
+        center, z = center_depth_loss(site_pred, site_gt, self.depth)
         total = self.w_rot * rot + self.w_center * center + self.w_z * z
         return total, {"rot": rot, "center": center, "z": z}
 
     def extra_repr(self) -> str:
-        return f"w_rot={self.w_rot}, w_center={self.w_center}, w_z={self.w_z}, closest={self.closest!r}"
+        return f"w_rot={self.w_rot}, w_center={self.w_center}, w_z={self.w_z}, closest={self.closest!r}, depth={self.depth!r}"

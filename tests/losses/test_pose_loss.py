@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import pppkit.losses.pose as pose_mod
-from pppkit.geometry import pad_symmetries, symmetry_transforms
+from pppkit.geometry import pad_symmetries, site_decode, site_encode, symmetry_transforms
 from pppkit.losses import PoseLoss, center_depth_loss, point_matching_loss
 
 D = torch.float64
@@ -200,3 +200,35 @@ def test_closest_by_rotation(gen):
     with pytest.raises(ValueError, match="closest"):
         point_matching_loss(R_pred, R_gt, pts, sym_R, closest="angle")
     assert "closest='rotation'" in repr(PoseLoss(closest="rotation"))
+
+
+def test_relative_depth_loss_is_the_relative_error_of_the_decoded_depth(gen):
+    K = torch.tensor([[[300.0, 0.0, 150.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]]]).expand(4, 3, 3)
+    t = torch.tensor([[0.0, 0.0, 0.5], [0.05, -0.02, 0.7], [-0.03, 0.04, 0.4], [0.0, 0.01, 0.9]])
+    t_pred = t * torch.tensor([1.0, 1.0, 1.2]) + torch.tensor([0.01, 0.0, -0.03])
+    center, side = torch.tensor([[150.0, 120.0]]).expand(4, 2), torch.tensor([60.0, 90.0, 120.0, 150.0])
+    site_gt, site_pred = (site_encode(x, K, center, side, 32) for x in (t, t_pred))
+    _, z = center_depth_loss(site_pred, site_gt, "relative")
+    expected = ((site_decode(site_pred, K, center, side, 32)[:, 2] - t[:, 2]).abs() / t[:, 2]).mean()
+    assert torch.isclose(z, expected, rtol=1e-5)
+    _, z_abs = center_depth_loss(site_pred, site_gt)
+    assert not torch.isclose(z, z_abs)  # the ROIs' zoom ratios differ: the two forms weigh them differently
+    # the same δz error weighs more where δz (small box, large zoom ratio) is smaller
+    grad = torch.zeros_like(site_gt, requires_grad=True)
+    center_depth_loss(site_gt + 0.1 + grad, site_gt, "relative")[1].backward()
+    order = site_gt[:, 2].argsort()
+    assert bool((grad.grad[order, 2].diff() < 0).all())
+    loss = PoseLoss(depth="relative")
+    _, terms = loss(
+        torch.eye(3)[None].expand(4, 3, 3),
+        torch.eye(3)[None].expand(4, 3, 3),
+        site_pred,
+        site_gt,
+        torch.rand(4, 9, 3),
+        torch.ones(4, 3),
+    )
+    assert torch.isclose(terms["z"], expected, rtol=1e-5) and "depth='relative'" in repr(loss)
+    with pytest.raises(ValueError, match="loss.pose.depth"):
+        PoseLoss(depth="log")
+    with pytest.raises(ValueError, match="δz > 0"):
+        center_depth_loss(site_pred, site_gt * torch.tensor([1.0, 1.0, -1.0]), "relative")

@@ -182,3 +182,17 @@ def test_thin_translation_changes_only_the_translation_fit_weight_and_its_full_r
             _valid(cfg)
             assert config_differences(cfg, full) == ["loss.translation_fit.weight"]
             assert cfg["loss"]["translation_fit"]["weight"] == weight
+
+
+def test_thin_depth_changes_only_the_depth_error_and_its_full_runs_are_thin_translations():
+    names = [r.name for r in expand_study(_study("thin_depth"))]
+    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", "relz") for s in (0, 1, 2)]
+    runs = _runs("thin_depth", only=("fork-full-s0", "fork-relz-s0", "knife-relz-s0"))
+    translation = _runs("thin_translation", only=("fork-full-s0",))
+    assert runs["fork-full-s0"] == translation["fork-full-s0"]
+    assert runs["fork-full-s0"]["loss"]["pose"]["depth"] == "absolute"
+    for obj in ("fork", "knife"):
+        cfg = runs[f"{obj}-relz-s0"]
+        _valid(cfg)
+        assert cfg["loss"]["pose"]["depth"] == "relative"
+    assert config_differences(runs["fork-relz-s0"], runs["fork-full-s0"]) == ["loss.pose.depth"]
