@@ -24,18 +24,27 @@ them), ADD(-S)@0.1d (%), the median rotation error (degrees) and the median tran
 - ``ransac_gt_mask``: the predicted NOCS inside the ground-truth mask (its coverage in place of the
   predicted probability);
 - ``ransac_gt_nocs``: the ground-truth NOCS inside the predicted mask;
-- ``ransac_gt``: both ground truth: the classical solver's ceiling at this map size and these thresholds.
+- ``ransac_gt``: both ground truth: the classical solver's ceiling at this map size and these thresholds;
+- ``ransac_stretched``: RANSAC-PnP on the predicted NOCS stretched about the box centre by 1 / slope
+  per axis, the slope (``nocs_slope``, below) fitted on the checkpoint's validation split: whether
+  undoing the slope, as a uniform shrink would be undone, helps the classical solver.
 
 It also reports the NOCS error of the prediction on the covered cells (``nocs_error_mm``: mean and
 median distance in the object frame, NOCS difference times the object's extents), the slope of the
 predicted against the true NOCS per model axis on those cells (``nocs_slope``: least squares through
-the box centre; below 1, the predicted model points are shrunk along that axis) and Patch-PnP's
-translation error split into depth and lateral parts (``patch_translation_mm``: medians of the
-error along the camera's z axis and of the error in x, y). RANSAC-PnP runs
+the box centre; below 1, the predicted model points spread less than the true ones along that axis), the slope the other
+way round (``nocs_slope_reverse``: the true against the predicted; near 1 for predictions that are
+the conditional mean of the truth, whose ``nocs_slope`` is below 1 wherever they are uncertain),
+Patch-PnP's translation error split into depth and lateral parts (``patch_translation_mm``:
+medians of the error along the camera's z axis and of the error in x, y) and the median signed
+depth error of Patch-PnP and RANSAC-PnP (``depth_signed_median_mm``: negative is too close to the
+camera), and Patch-PnP's depth error per quartile of the ROI side (``patch_depth_by_roi_side``: a
+small box, a thin object seen along its length, has a large zoom ratio, so a given error of the
+head's δz is a larger depth error there). RANSAC-PnP runs
 with the configured setting (``conf/pnp/patch.yaml``) unless ``--mask-threshold`` /
 ``--reproj-threshold`` are given.
 
-Usage: ``python benchmarks/map_oracle.py CKPT [CKPT ...] [--mask-threshold 0.3] [--reproj-threshold 6] [--threads 2]``
+Usage: ``python benchmarks/map_oracle.py CKPT [CKPT ...] [--mask-threshold 0.3] [--reproj-threshold 6] [--threads 2] [--plot depth.png]``
 (the network's pass over the test ROIs dominates: about 25 ms per ROI at the demo size on 2 cores).
 """
 
@@ -46,6 +55,7 @@ import json
 import os
 import statistics
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -59,6 +69,7 @@ from pppkit.pnp import (
     dense_ransac_pnp,
     gauss_newton_refine,
 )
+from pppkit.reporting.pictures import save_figure
 from pppkit.training import teacher_maps
 
 METHODS = (
@@ -75,6 +86,7 @@ METHODS = (
     "ransac_gt_mask",
     "ransac_gt_nocs",
     "ransac_gt",
+    "ransac_stretched",
 )
 
 
@@ -92,14 +104,44 @@ def _unless_empty(R: torch.Tensor, t: torch.Tensor, weights: torch.Tensor) -> tu
     return R.where(some[:, None, None], torch.nan), t.where(some[:, None], torch.nan)
 
 
+def centred_products(nocs: torch.Tensor, batch: Mapping[str, Any]) -> torch.Tensor:
+    """Per axis, Σ predicted·true, Σ true² and Σ predicted² of the NOCS about the box centre on the covered cells: (3, 3)."""
+    covered = batch["mask"][:, 0] > 0.5
+    predicted, true = ((m - 0.5).permute(0, 2, 3, 1)[covered] for m in (nocs, batch["nocs"]))
+    return torch.stack(((predicted * true).sum(0), (true**2).sum(0), (predicted**2).sum(0)))
+
+
+def depth_by_roi_side(sides: torch.Tensor, signed_mm: torch.Tensor) -> list[dict[str, float]]:
+    """Per quartile of the ROI side (pixels): its median side and the median absolute and signed depth error (mm)."""
+    bins = torch.bucketize(sides, torch.quantile(sides, sides.new_tensor([0.25, 0.5, 0.75])))
+    return [
+        {
+            "side_median_px": round(float(sides[bins == k].median()), 1),
+            "abs_median_mm": round(float(signed_mm[bins == k].abs().nanmedian()), 1),
+            "signed_median_mm": round(float(signed_mm[bins == k].nanmedian()), 1),
+        }
+        for k in range(4)
+    ]
+
+
+@torch.no_grad()
+def validation_slope(net: torch.nn.Module, loader: Any) -> torch.Tensor:
+    """The slope of the predicted against the true NOCS per axis on the covered cells of ``loader``'s ROIs: (3,)."""
+    dot, square, _ = sum(centred_products(net.maps(batch).nocs, batch) for batch in loader)
+    return dot / square
+
+
 @torch.no_grad()
 def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
     """Every method of :data:`METHODS` on the checkpoint's test ROIs, and the predicted NOCS's error on the covered cells."""
     net, dm = checkpoint_data(path)
+    stretch = 1.0 / validation_slope(net, dm.val_dataloader())
     evaluator = PoseEvaluator(methods=METHODS, bop_errors=False)
     errors_mm: list[torch.Tensor] = []
     depth_mm: list[torch.Tensor] = []
     lateral_mm: list[torch.Tensor] = []
+    signed_depth_mm: dict[str, list[torch.Tensor]] = {"patch": [], "ransac": []}
+    roi_sides: list[torch.Tensor] = []
     products: list[torch.Tensor] = []
     for batch in dm.test_dataloader():
         maps = net.maps(batch)
@@ -132,20 +174,24 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
             ("ransac_gt", batch["nocs"], batch["mask"]),
         ):
             poses[name] = dense_ransac_pnp(nocs, mask, batch["extents"], *frame, **ransac)
+        stretched = 0.5 + (maps.nocs - 0.5) * stretch[None, :, None, None].to(maps.nocs.dtype)
+        poses["ransac_stretched"] = dense_ransac_pnp(stretched, predicted_mask, batch["extents"], *frame, **ransac)
+        for name, values in signed_depth_mm.items():
+            values.append(1000.0 * (poses[name].t[:, 2] - batch["t"][:, 2]))
         targets = PoseTargets.from_batch(batch)
         t_error = 1000.0 * (poses["patch"].t - batch["t"])
         depth_mm.append(t_error[:, 2].abs())
         lateral_mm.append(torch.linalg.vector_norm(t_error[:, :2], dim=1))
+        roi_sides.append(batch["roi_size"])
         for name, result in poses.items():
             evaluator.update(name, PoseEstimates.from_result(result), targets)
         covered = batch["mask"][:, 0] > 0.5
         distance = (((maps.nocs - batch["nocs"]) * batch["extents"][:, :, None, None]) ** 2).sum(1).sqrt()
         errors_mm.append(1000.0 * distance[covered])
-        centred = [(m - 0.5).permute(0, 2, 3, 1)[covered] for m in (maps.nocs, batch["nocs"])]
-        products.append(torch.stack(((centred[0] * centred[1]).sum(0), (centred[1] ** 2).sum(0))))
+        products.append(centred_products(maps.nocs, batch))
     methods = evaluator.compute()["methods"]
     errors = torch.cat(errors_mm)
-    dot, square = torch.stack(products).sum(0)  # per axis: Σ predicted·true and Σ true² of the centred NOCS
+    dot, square, predicted_square = torch.stack(products).sum(0)
     return {
         **{
             name: {
@@ -163,7 +209,33 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         },
         "covered_cells": int(errors.numel()),
         "nocs_slope": [round(float(v), 3) for v in dot / square],
+        "nocs_slope_reverse": [round(float(v), 3) for v in dot / predicted_square],
+        "nocs_slope_validation": [round(float(v), 3) for v in 1.0 / stretch],
+        "patch_depth_by_roi_side": depth_by_roi_side(torch.cat(roi_sides), torch.cat(signed_depth_mm["patch"])),
+        "depth_signed_median_mm": {
+            name: round(float(torch.cat(values).nanmedian()), 1) for name, values in signed_depth_mm.items()
+        },
     }
+
+
+def plot_depth_by_roi_side(results: Mapping[str, Mapping[str, Any]], out_png: str) -> None:
+    """Patch-PnP's median absolute depth error per quartile of the ROI side, one line per checkpoint."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for path, result in results.items():
+        rows = result["patch_depth_by_roi_side"]
+        run = Path(path).parent.parent.name if Path(path).parent.name == "checkpoints" else path  # the run's folder
+        ax.plot([r["side_median_px"] for r in rows], [r["abs_median_mm"] for r in rows], "o-", label=run)
+    ax.set_xlabel("ROI side, median of the quartile (image pixels)")
+    ax.set_ylabel("Patch-PnP |depth error|, median (mm)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    save_figure(fig, out_png)
 
 
 def main() -> None:
@@ -172,6 +244,7 @@ def main() -> None:
     parser.add_argument("--mask-threshold", type=float, default=None, help="RANSAC-PnP's (default: the configured)")
     parser.add_argument("--reproj-threshold", type=float, default=None, help="RANSAC-PnP's (default: the configured)")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--plot", default=None, help="also draw Patch-PnP's depth error by ROI side into this PNG")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     check_checkpoints(parser, args.checkpoints)
@@ -180,6 +253,8 @@ def main() -> None:
         if value is not None:
             ransac[key] = value
     results = {os.path.relpath(path): oracle(path, ransac) for path in args.checkpoints}
+    if args.plot:
+        plot_depth_by_roi_side(results, args.plot)
     print(
         json.dumps(
             {

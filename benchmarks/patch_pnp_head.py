@@ -8,7 +8,8 @@ coordinates of a rendered dataset's training ROIs (the demo's zoom-in; ``--size`
 :class:`pppkit.losses.PoseLoss`, AdamW, 50 warm-up steps then cosine to 1 %, batch 16, and
 reports the median allocentric rotation error (symmetry aware, degrees) on held-out ROIs (the
 last training ROIs beyond ``--train-rois`` plus the validation split) every 200 steps, and the
-mean absolute SITE error at the end. Every variant runs in the same process from the same seed
+mean absolute SITE error and the median relative depth error (``depth_rel_err_median``,
+``|δ̂z − δz| / δz``, the decoded depth's) at the end. Every variant runs in the same process from the same seed
 on the same ROIs; ``reference`` is the size's own head with the paper's loss weights,
 ``wide_w_rot_3`` the head and rotation weight ``experiment=demo`` trains (at its Patch-PnP lr, a
 quarter of 2e-3), and ``ratio`` is each variant's final error over the reference's.
@@ -58,6 +59,7 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any], float]] = {
     "wide_w_rot_3_w_z_3": (WIDE, {"w_rot": 3.0, "w_z": 3.0}, 5e-4),
     "wide_w_rot_3_w_z_10": (WIDE, {"w_rot": 3.0, "w_z": 10.0}, 5e-4),
     "wide_w_rot_3_w_t_10": (WIDE, {"w_rot": 3.0, "w_center": 10.0, "w_z": 10.0}, 5e-4),
+    "wide_w_rot_3_relz": (WIDE, {"w_rot": 3.0, "depth": "relative"}, 5e-4),
 }
 
 
@@ -110,10 +112,12 @@ def train_head(
                 pred = head(head_input(held), held["extents"])
             head.train()
             curve.append(round(float(rotation_error(pred.R_allo, held["R_allo"], sym_R=held["sym_R"]).median()), 2))
-    site = (pred.site - held["site"]).abs().mean(0)
+    site = (pred.site - held["site"]).abs()
     return {
         "rot_median_deg": curve,
-        "site_abs_err": [round(float(v), 4) for v in site],
+        "site_abs_err": [round(float(v), 4) for v in site.mean(0)],
+        # |δẑ − δz| / δz = |t̂_z − t_z| / t_z: the depth's relative error, whatever the ROI's zoom
+        "depth_rel_err_median": round(float((site[:, 2] / held["site"][:, 2]).median()), 4),
         "train_s": round(time.perf_counter() - start, 1),
     }
 

@@ -1,6 +1,6 @@
 """PPP-Net training throughput and accuracy parity on this CPU, every path against fp32 eager; prints one JSON line.
 
-Three paths (four with ``--worker``), measured in the same process in interleaved blocks of steps (the machine is shared:
+Four paths (five with ``--worker``), measured in the same process in interleaved blocks of steps (the machine is shared:
 a figure from another run or another process is not comparable):
 
 - ``fp32_eager``: the training step as it was: float32, NCHW weights, Adam (foreach), the
@@ -13,6 +13,9 @@ a figure from another run or another process is not comparable):
 - ``compiled``: the default path with the network and its losses compiled for training
   (:func:`pppkit.models.compile_for_training`); ``compile_s`` is the time its warm-up spent
   beyond its steady step time (inductor's on-disk cache, when warm from an earlier run, shortens it);
+- ``compiled_bf16``: ``compiled`` under bfloat16 autocast (forward and loss, as Lightning's
+  ``bf16-mixed`` does): whether the two together pay on this CPU (``native_bf16`` below;
+  ``compile_bf16_s`` its compile time, as ``compile_s``);
 - ``compiled_worker`` (``--worker``): ``compiled`` with a loader process instead of the thread: one
   persistent DataLoader worker (its own frame cache) prepares the next batches while the main process trains.
 
@@ -117,7 +120,9 @@ def fp32_path() -> dict[str, Any]:
 def paths(worker: bool = False) -> dict[str, dict[str, Any]]:
     """The measured paths' settings (``compile``: compile_for_training; ``workers``: DataLoader workers)."""
     default = default_path()
-    out = {"fp32_eager": fp32_path(), "default": default, "compiled": {**default, "compile": True}}
+    compiled = {**default, "compile": True}
+    out = {"fp32_eager": fp32_path(), "default": default, "compiled": compiled}
+    out["compiled_bf16"] = {**compiled, "precision": "bf16-mixed"}
     if worker:
         out["compiled_worker"] = {**default, "compile": True, "workers": 1, "prefetch_batches": 0}
     return out
@@ -251,6 +256,7 @@ def throughput(
         "with_loading": with_ratios(with_loading),
         "without_loading": with_ratios(without),
         "compile_s": round(warm_s["compiled"] - warm_steps * compiled_step_s, 1),
+        "compile_bf16_s": round(warm_s["compiled_bf16"] - warm_steps * batch / without["compiled_bf16"], 1),
         "warmup_steps": warm_steps,
     }
     if name == "demo":

@@ -1,8 +1,8 @@
 """Pose consistency of the predicted NOCS: the translation they give with the true rotation.
 
-A NOCS head trained with a per-cell L1 regresses uncertain cells towards the mean, so the predicted
-model points of a thin object come out shrunk along its long axis (about 7 % on the simulated fork
-at 32 × 32 maps), and a geometric solver reads the shrink as depth. This loss fits the
+A NOCS head trained with a per-cell L1 regresses uncertain cells towards the mean, and a geometric
+solver reads every error of the model points' spread as depth (a 10 % smaller spread, a 10 % closer
+translation). A per-cell loss does not see that; this loss does. It fits the
 translation to the predicted NOCS with the ground-truth rotation held fixed
 (:func:`~pppkit.pnp.fit_translation`) and penalises its distance to the ground-truth translation,
 so the maps are trained for what a PnP solver does with them.
