@@ -138,7 +138,6 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
     stretch = 1.0 / validation_slope(net, dm.val_dataloader())
     evaluator = PoseEvaluator(methods=METHODS, bop_errors=False)
     errors_mm: list[torch.Tensor] = []
-    depth_mm: list[torch.Tensor] = []
     lateral_mm: list[torch.Tensor] = []
     signed_depth_mm: dict[str, list[torch.Tensor]] = {"patch": [], "ransac": []}
     roi_sides: list[torch.Tensor] = []
@@ -180,7 +179,6 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
             values.append(1000.0 * (poses[name].t[:, 2] - batch["t"][:, 2]))
         targets = PoseTargets.from_batch(batch)
         t_error = 1000.0 * (poses["patch"].t - batch["t"])
-        depth_mm.append(t_error[:, 2].abs())
         lateral_mm.append(torch.linalg.vector_norm(t_error[:, :2], dim=1))
         roi_sides.append(batch["roi_size"])
         for name, result in poses.items():
@@ -204,7 +202,7 @@ def oracle(path: str, ransac: Mapping[str, Any]) -> dict[str, Any]:
         "rois": methods["patch"]["mean"]["n"],
         "nocs_error_mm": {"mean": round(float(errors.mean()), 1), "median": round(float(errors.median()), 1)},
         "patch_translation_mm": {
-            "depth_median": round(float(torch.cat(depth_mm).nanmedian()), 1),
+            "depth_median": round(float(torch.cat(signed_depth_mm["patch"]).abs().nanmedian()), 1),
             "lateral_median": round(float(torch.cat(lateral_mm).nanmedian()), 1),
         },
         "covered_cells": int(errors.numel()),

@@ -171,7 +171,8 @@ def center_depth_loss(site_pred: Tensor, site_gt: Tensor, depth: str = "absolute
     diff = (site_pred - site_gt).abs()
     z = diff[:, 2]
     if depth == "relative":
-        if bool((site_gt[:, 2] <= 0).any()):
+        # a check that reads the data: skipped while compiling (as the priors' are), where it would split the graph
+        if not torch.compiler.is_compiling() and bool((site_gt[:, 2] <= 0).any()):
             raise ValueError(
                 f"a relative depth loss needs every ground-truth δz > 0, got min {site_gt[:, 2].min().item():.4g}"
             )
