@@ -138,6 +138,11 @@ def point_matching_loss(
 DEPTH_ERRORS = ("absolute", "relative")
 
 
+def _check_depth(depth: str) -> None:
+    if depth not in DEPTH_ERRORS:
+        raise ValueError(f"depth must be one of {DEPTH_ERRORS} (loss.pose.depth), got {depth!r}")
+
+
 def center_depth_loss(site_pred: Tensor, site_gt: Tensor, depth: str = "absolute") -> tuple[Tensor, Tensor]:
     r"""SITE losses ``L_center = ‖(δx̂ − δx, δŷ − δy)‖₁`` and ``L_z``, batch means.
 
@@ -166,8 +171,7 @@ def center_depth_loss(site_pred: Tensor, site_gt: Tensor, depth: str = "absolute
     """
     check_shape(site_pred, "site_pred", (None, 3))
     check_shape(site_gt, "site_gt", (site_pred.shape[0], 3))
-    if depth not in DEPTH_ERRORS:
-        raise ValueError(f"depth must be one of {DEPTH_ERRORS} (loss.pose.depth), got {depth!r}")
+    _check_depth(depth)
     diff = (site_pred - site_gt).abs()
     z = diff[:, 2]
     if depth == "relative":
@@ -214,8 +218,7 @@ class PoseLoss(nn.Module):
         super().__init__()
         if closest not in ("loss", "rotation"):
             raise ValueError(f"closest must be 'loss' or 'rotation', got {closest!r}")
-        if depth not in DEPTH_ERRORS:
-            raise ValueError(f"depth must be one of {DEPTH_ERRORS} (loss.pose.depth), got {depth!r}")
+        _check_depth(depth)
         self.w_rot, self.w_center, self.w_z = float(w_rot), float(w_center), float(w_z)
         self.closest, self.depth = closest, depth
 

@@ -90,7 +90,8 @@ def gauss_newton_refine(
     the 6×6 normal equations (a tiny relative damping keeps them invertible) and updates
     :math:`R \leftarrow \exp([\omega]_\times) R` (kornia's axis-angle map), :math:`t \leftarrow t + \delta t`.
     Points behind the camera are given zero weight; an element whose normal equations are singular
-    (e.g. fewer than 3 weighted points) keeps its pose for that step instead of failing the batch.
+    or have no finite solution (e.g. fewer than 3 weighted points, a NaN correspondence) keeps its
+    pose for that step instead of failing the batch.
     ``K`` must be upper triangular (``K[2] = (0, 0, 1)``).
 
     Args:
@@ -145,7 +146,7 @@ def gauss_newton_refine(
         gradient = (jtw @ err[..., None]).sum(1)[..., 0]
         damping = 1e-9 * hessian.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-12)
         delta, info = torch.linalg.solve_ex(hessian + damping[:, None, None] * eye6, -gradient[..., None])
-        # an element whose normal equations are singular (fewer than 3 weighted points) keeps its pose
+        # an element whose normal equations are singular or non-finite keeps its pose
         solved = (info == 0)[:, None] & torch.isfinite(delta[..., 0]).all(1, keepdim=True)
         delta = torch.where(solved, delta[..., 0], torch.zeros_like(delta[..., 0]))
         R = axis_angle_to_rotation_matrix(delta[:, :3]) @ R

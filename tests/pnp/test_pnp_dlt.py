@@ -96,12 +96,13 @@ def test_gauss_newton_refine_gradcheck_and_convergence(correspondences, rot_err)
     )
 
 
-def test_gauss_newton_with_an_underdetermined_element_stays_finite_and_solves_the_others(correspondences):
+def test_gauss_newton_keeps_the_pose_of_an_element_it_cannot_solve_and_solves_the_others(correspondences):
     X, x, K, R, t, _ = correspondences(2, points=10, noise_px=0.0, outliers=0.0, seed=7)
     X, x, K, R, t = (v.float() for v in (X, x, K, R, t))
-    w = torch.ones(2, 10)
-    w[1, 1:] = 0.0  # one weighted point: float32 normal equations of rank 2, singular despite the damping
+    X = X.clone()
+    X[1, 3] = float("nan")  # a broken correspondence: element 1's normal equations have no finite solution
     R0 = R @ torch.linalg.matrix_exp(torch.tensor([[0.0, -0.02, 0.0], [0.02, 0.0, 0.0], [0.0, 0.0, 0.0]]))
-    R1, t1 = gauss_newton_refine(R0, t + 0.01, X, x, K, w, steps=4)
+    t0 = t + 0.01
+    R1, t1 = gauss_newton_refine(R0, t0, X, x, K, torch.ones(2, 10), steps=4)
     assert torch.allclose(R1[0], R[0], atol=1e-4) and torch.allclose(t1[0], t[0], atol=1e-4)
-    assert torch.isfinite(R1[1]).all() and torch.isfinite(t1[1]).all()
+    assert torch.equal(R1[1], R0[1]) and torch.equal(t1[1], t0[1])
