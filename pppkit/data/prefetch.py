@@ -7,6 +7,13 @@ its own copy of the frame cache. :class:`PrefetchLoader` instead keeps the singl
 and runs it in one background thread, ``prefetch_batches`` batches ahead of the consumer. The
 tensor kernels of loading (crops, resampling) and of training release the GIL, so they overlap.
 
+The thread runs its tensor kernels on one intra-op thread. With the default count, its first
+parallel kernel gives it an OpenMP team of its own; the teams' threads then outnumber the cores, and
+OpenMP (libgomp) stops letting idle threads spin, in every team, for as long as the thread lives:
+each parallel kernel of the training step then waits for its workers to be woken, and on a 2-core
+CPU the step ran 10–45 % slower, loading or not. The intra-op thread count of the consumer, and the
+count later threads start from, are left as they were.
+
 The batches are the same, in the same order, as those of a plain ``DataLoader`` with the same
 arguments: one thread draws them, in turn, from the same sampler and generator. An exception
 raised while loading is raised again, unchanged, by the ``next()`` that would have returned that
@@ -23,6 +30,7 @@ import threading
 from collections.abc import Iterator
 from typing import Any
 
+import torch
 from torch.utils.data import DataLoader
 
 __all__ = ["PrefetchLoader"]
@@ -63,9 +71,19 @@ def _put(q: queue.Queue[Any], stop: threading.Event, item: Any) -> bool:
     return False
 
 
-def _produce(source: Iterator[Any], q: queue.Queue[Any], stop: threading.Event) -> None:
+def _single_threaded(ready: threading.Event) -> None:
+    """Give the calling thread one intra-op thread, then set ``ready``."""
+    try:
+        torch.get_num_threads()  # this thread's count fixed first: later changes elsewhere leave it alone
+        torch.set_num_threads(1)  # also the count threads not yet started read: the consumer restores it
+    finally:
+        ready.set()
+
+
+def _produce(source: Iterator[Any], q: queue.Queue[Any], stop: threading.Event, ready: threading.Event) -> None:
     # holds the queue and the event, not the consumer: a consumer dropped early is collected and stops it
     try:
+        _single_threaded(ready)
         for item in source:
             if not _put(q, stop, item):
                 return
@@ -90,11 +108,15 @@ class _ThreadedIterator:
         # at the first next(), as a plain loader first reads its sampler then: an iterator made and
         # never used (Lightning makes some) must not draw an epoch from the sampler
         source, self._source = self._source, None
+        threads = torch.get_num_threads()  # also fixes this thread's count before the producer changes the default
+        ready = threading.Event()
         thread = threading.Thread(
-            target=_produce, args=(source, self._queue, self._stop), name="pppkit-prefetch", daemon=True
+            target=_produce, args=(source, self._queue, self._stop, ready), name="pppkit-prefetch", daemon=True
         )
         _RUNNING.add((self._stop, thread))
         thread.start()
+        ready.wait()
+        torch.set_num_threads(threads)  # the default for threads started later, as it was
 
     def __iter__(self) -> _ThreadedIterator:
         return self

@@ -142,3 +142,40 @@ def test_exiting_while_the_thread_loads_ends_the_process_cleanly():
     run = subprocess.run([sys.executable, "-c", _EXIT_WHILE_LOADING], capture_output=True, text=True, timeout=120)
     assert (run.returncode, run.stdout.strip()) == (0, "exiting"), run.stderr[-2000:]
     assert "terminate" not in run.stderr
+
+
+class ThreadCounts(Dataset):
+    """Sample i: the intra-op thread count of the thread that loads it."""
+
+    def __len__(self) -> int:
+        return 4
+
+    def __getitem__(self, index):
+        return torch.tensor(torch.get_num_threads())
+
+
+def _count_in_new_thread() -> int:
+    out = []
+    thread = threading.Thread(target=lambda: out.append(torch.get_num_threads()))
+    thread.start()
+    thread.join()
+    return out[0]
+
+
+@pytest.fixture
+def two_threads():
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_the_thread_loads_on_one_intra_op_thread_and_leaves_the_counts_as_they_were(two_threads):
+    # a loading thread with its own OpenMP team makes every team's idle threads stop spinning (module docstring)
+    counts = torch.cat(list(PrefetchLoader(ThreadCounts(), batch_size=2, prefetch_batches=2)))
+    assert counts.tolist() == [1, 1, 1, 1]
+    assert torch.get_num_threads() == 2  # the consumer's own
+    assert _count_in_new_thread() == 2  # the count a thread started later begins with
+    plain = torch.cat(list(DataLoader(ThreadCounts(), batch_size=2)))
+    assert plain.tolist() == [2, 2, 2, 2]  # without the thread, loading runs on the consumer's threads
+    assert _wait_for_no_threads()
