@@ -32,13 +32,19 @@ the other paths ran would flatter it), and the medians of the timed steps are re
 cached batch in NCHW and channels-last (``bf16_*``), and whether this CPU has bfloat16
 instructions (``native_bf16``): without them bfloat16 is emulated and slower.
 
-Accuracy parity (``--parity-steps``, 0 skips it): the demo size trained from the same seed on
-the same batches (one loader, each batch fed to the fp32-eager, default and compiled paths) with AdamW lr 2e-3 in both; the
-final loss is the mean of the last 20 steps; the median rotation error (allocentric, symmetry
-aware, degrees) is over ``--eval-rois`` held-out test ROIs.
+Accuracy parity (``--parity-steps``, 0 skips it): the demo size trained on the same batches (one
+loader, each batch fed to every path) with AdamW lr 2e-3 in all, from ``--parity-seeds``
+initialisations per path (the same ones for every path). Over 300 steps the optimisation amplifies
+any change of the arithmetic (a summation order, bfloat16 rounding) as it would a change of the
+initialisation, so one seed cannot tell a path's difference from that spread: each path's final loss (the mean of its last 20 steps) is
+averaged over the seeds, ``loss_ratio`` is that mean over fp32 eager's, and ``within_5pct`` says
+whether it is within 5 %. The seeds' own spread is ``final_loss_sd``. Every path starts from the same
+weights for a seed, so the first step's loss differs by the arithmetic alone
+(``first_step_loss_ratio``, per seed). The median rotation error
+(allocentric, symmetry aware, degrees) is over ``--eval-rois`` held-out test ROIs, per seed.
 
-Usage: ``python benchmarks/train.py [--steps 4] [--parity-steps 300] [--sizes demo cpu] [--threads 2]``
-(the parity run dominates: about 3 x 300 demo steps).
+Usage: ``python benchmarks/train.py [--steps 4] [--parity-steps 300] [--parity-seeds 3] [--sizes demo cpu] [--threads 2]``
+(the parity run dominates: 4 paths x 3 seeds x 300 demo steps).
 """
 
 from __future__ import annotations
@@ -275,11 +281,15 @@ def throughput(
     return out
 
 
-def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
+def parity(root: str, batch: int, steps: int, eval_rois: int, seeds: int) -> dict[str, Any]:
     size = model_config("demo")
     # the same optimizer in all: the parity of precision, layout and compilation only
     specs = {p: spec for p, spec in paths().items() if p != "compiled_worker"}  # the worker changes no value
-    trainers = {p: Trainer(size, {**spec, "optim": PARITY_OPTIM}) for p, spec in specs.items()}
+    trainers = {
+        (p, seed): Trainer(size, {**spec, "optim": PARITY_OPTIM}, seed=seed)
+        for seed in range(seeds)
+        for p, spec in specs.items()
+    }
     loader = forever(data_module(root, size, batch, 0))
     for _ in range(steps):
         b = next(loader)
@@ -293,16 +303,24 @@ def parity(root: str, batch: int, steps: int, eval_rois: int) -> dict[str, Any]:
         n += b["quad"].shape[0]
         if n >= eval_rois:
             break
-    out: dict[str, Any] = {"steps": steps, "optimizer": PARITY_OPTIM}
-    for p, trainer in trainers.items():
-        errors = trainer.rotation_errors(held_out)[:eval_rois]
+    out: dict[str, Any] = {"steps": steps, "seeds": seeds, "optimizer": PARITY_OPTIM}
+    for p in specs:
+        finals = [statistics.fmean(trainers[p, seed].losses[-20:]) for seed in range(seeds)]
+        errors = [float(trainers[p, seed].rotation_errors(held_out)[:eval_rois].median()) for seed in range(seeds)]
         out[p] = {
-            "final_loss": round(statistics.fmean(trainer.losses[-20:]), 5),
-            "re_median_deg": round(float(errors.median()), 2),
-            "eval_rois": int(errors.numel()),
+            "final_loss": [round(v, 5) for v in finals],
+            "final_loss_mean": round(statistics.fmean(finals), 5),
+            "final_loss_sd": round(statistics.stdev(finals), 5) if seeds > 1 else None,
+            "re_median_deg": [round(v, 2) for v in errors],
         }
-    out["loss_ratio"] = {
-        p: round(out[p]["final_loss"] / out["fp32_eager"]["final_loss"], 4) for p in specs if p != "fp32_eager"
+    ref = out["fp32_eager"]["final_loss_mean"]
+    out["loss_ratio"] = {p: round(out[p]["final_loss_mean"] / ref, 4) for p in specs if p != "fp32_eager"}
+    out["within_5pct"] = {p: abs(r - 1.0) <= 0.05 for p, r in out["loss_ratio"].items()}
+    # the first step starts from the same weights in every path: its loss differs by the arithmetic alone
+    out["first_step_loss_ratio"] = {
+        p: [round(trainers[p, seed].losses[0] / trainers["fp32_eager", seed].losses[0], 5) for seed in range(seeds)]
+        for p in specs
+        if p != "fp32_eager"
     }
     return out
 
@@ -321,6 +339,9 @@ def main() -> None:
         "--sizes", nargs="*", default=list(SIZES), choices=list(SIZES), help="sizes timed (none: the parity run alone)"
     )
     parser.add_argument("--parity-steps", type=int, default=300, help="0 skips the accuracy-parity run")
+    parser.add_argument(
+        "--parity-seeds", type=int, default=3, help="initialisations per path in the parity run (the same batches)"
+    )
     parser.add_argument("--eval-rois", type=int, default=64)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--worker", action="store_true", help="also time compiled_worker (one loader worker process)")
@@ -355,7 +376,7 @@ def main() -> None:
             )
             load.append(os.getloadavg()[0])
         if args.parity_steps > 0:
-            result["parity"] = parity(root, args.batch, args.parity_steps, args.eval_rois)
+            result["parity"] = parity(root, args.batch, args.parity_steps, args.eval_rois, args.parity_seeds)
             load.append(os.getloadavg()[0])
     result["load_1min"] = [round(x, 2) for x in load]
     print(json.dumps(result))
