@@ -36,11 +36,11 @@ Accuracy parity (``--parity-steps``, 0 skips it): the demo size trained on the s
 loader, each batch fed to every path) with AdamW lr 2e-3 in all, from ``--parity-seeds``
 initialisations per path (the same ones for every path). Over 300 steps the optimisation amplifies
 any change of the arithmetic (a summation order, bfloat16 rounding) as it would a change of the
-initialisation, so one seed cannot tell a path's difference from that spread: each path's final loss (the mean of its last 20 steps) is
-averaged over the seeds, ``loss_ratio`` is that mean over fp32 eager's, and ``within_5pct`` says
-whether it is within 5 %. The seeds' own spread is ``final_loss_sd``. Every path starts from the same
-weights for a seed, so the first step's loss differs by the arithmetic alone
-(``first_step_loss_ratio``, per seed). The median rotation error
+initialisation, so one seed cannot tell a path's difference from that spread: each path's final loss
+(the mean of its last 20 steps) is averaged over the seeds, ``loss_ratio`` is that mean over fp32
+eager's, and ``within_5pct`` says whether it is within 5 %. The seeds' own spread is
+``final_loss_sd``. Every path starts from the same weights for a seed, so the first step's loss
+differs by the arithmetic alone (``first_step_loss_ratio``, per seed). The median rotation error
 (allocentric, symmetry aware, degrees) is over ``--eval-rois`` held-out test ROIs, per seed.
 
 Usage: ``python benchmarks/train.py [--steps 4] [--parity-steps 300] [--parity-seeds 3] [--sizes demo cpu] [--threads 2]``
