@@ -346,6 +346,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--worker", action="store_true", help="also time compiled_worker (one loader worker process)")
     args = parser.parse_args()
+    if args.parity_seeds < 1:
+        parser.error(f"--parity-seeds must be >= 1, got {args.parity_seeds}")
     torch.set_num_threads(args.threads)
 
     result: dict[str, Any] = {
