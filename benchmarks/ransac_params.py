@@ -11,8 +11,12 @@ chooses the setting with the highest ADD(-S)@0.1d there, and reports the test AD
 configured setting (``default``) and of the chosen one on every checkpoint. The test split never
 takes part in the choice.
 
+``--methods`` (the refit solver: ``epnp``, ``sqpnp``, ``iterative``) and ``--usac`` (``none`` for
+classic RANSAC, or an OpenCV USAC variant such as ``magsac``) add the solver to the grid; by
+default the grid keeps the configured one.
+
 Usage: ``python benchmarks/ransac_params.py CKPT [CKPT ...] [--mask-thresholds 0.2 0.3 0.4 0.5]
-[--reproj-thresholds 2 3 6 10] [--threads 2]`` (the network's pass over the test ROIs dominates:
+[--reproj-thresholds 2 3 6 10] [--methods epnp sqpnp] [--usac none magsac] [--threads 2]`` (the network's pass over the test ROIs dominates:
 about 25 ms per ROI at the demo size on 2 cores).
 """
 
@@ -34,7 +38,7 @@ from pppkit.apps.data import build_datamodule
 from pppkit.apps.evaluate import data_config_from_run, evaluation_roi
 from pppkit.inference.checkpoint import load_checkpoint, net_from_checkpoint
 from pppkit.metrics import PoseEstimates, PoseEvaluator, PoseTargets
-from pppkit.pnp import dense_ransac_pnp
+from pppkit.pnp import PNP_METHODS, USAC_METHODS, dense_ransac_pnp
 
 Predictions = list[tuple[torch.Tensor, torch.Tensor, dict[str, Any]]]
 #: batch keys RANSAC-PnP (its inputs) and the scoring (PoseTargets) read
@@ -99,20 +103,56 @@ def add_s_recall(preds: Sequence[Predictions], settings: Mapping[str, Mapping[st
     }
 
 
+#: the settings the grid varies, as the JSON line reports the configured and the chosen one
+CHOSEN_KEYS = ("mask_threshold", "reproj_threshold", "method", "usac")
+
+
+def setting_name(mask: float, reproj: float, method: str, usac: str | None, by_method: bool, by_usac: bool) -> str:
+    """A grid setting's key: its thresholds, and its solver and estimator where the grid varies them."""
+    name = f"mask{mask}_reproj{reproj}"
+    if by_method:
+        name += f"_{method}"
+    if by_usac:
+        name += f"_{usac or 'ransac'}"
+    return name
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+", help="pppkit-train checkpoints (best.ckpt)")
     parser.add_argument("--mask-thresholds", type=float, nargs="+", default=[0.2, 0.3, 0.4, 0.5])
     parser.add_argument("--reproj-thresholds", type=float, nargs="+", default=[2.0, 3.0, 6.0, 10.0])
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        choices=sorted(PNP_METHODS),
+        help="refit solvers (default: the configured)",
+    )
+    parser.add_argument(
+        "--usac",
+        nargs="+",
+        default=None,
+        choices=["none", *sorted(USAC_METHODS)],
+        help="robust estimators: none (classic RANSAC) or USAC variants (default: the configured)",
+    )
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     check_checkpoints(parser, args.checkpoints)
 
     default = default_ransac()
+    methods = args.methods or [default["method"]]
+    usacs = [None if u == "none" else u for u in args.usac] if args.usac else [default.get("usac")]
     grid = {
-        f"mask{m}_reproj{r}": {**default, "mask_threshold": m, "reproj_threshold": r}
-        for m, r in itertools.product(args.mask_thresholds, args.reproj_thresholds)
+        setting_name(m, r, method, usac, len(methods) > 1, len(usacs) > 1): {
+            **default,
+            "mask_threshold": m,
+            "reproj_threshold": r,
+            "method": method,
+            "usac": usac,
+        }
+        for m, r, method, usac in itertools.product(args.mask_thresholds, args.reproj_thresholds, methods, usacs)
     }
     preds = {path: predictions(path) for path in args.checkpoints}
     val = add_s_recall([p["val"] for p in preds.values()], grid)
@@ -124,8 +164,8 @@ def main() -> None:
         json.dumps(
             {
                 "benchmark": "ransac_params",
-                "default": {k: default[k] for k in ("mask_threshold", "reproj_threshold")},
-                "chosen": {k: grid[chosen][k] for k in ("mask_threshold", "reproj_threshold")},
+                "default": {k: default.get(k) for k in CHOSEN_KEYS},
+                "chosen": {k: grid[chosen].get(k) for k in CHOSEN_KEYS},
                 "val": val,
                 "test": {os.path.relpath(path): figures for path, figures in test.items()},
                 "test_pooled": pooled,

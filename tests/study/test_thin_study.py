@@ -196,3 +196,17 @@ def test_thin_depth_changes_only_the_depth_error_and_its_full_runs_are_thin_tran
         _valid(cfg)
         assert cfg["loss"]["pose"]["depth"] == "relative"
     assert config_differences(runs["fork-relz-s0"], runs["fork-full-s0"]) == ["loss.pose.depth"]
+
+
+def test_thin_head_changes_only_the_heads_mask_input_and_its_full_runs_are_thin_depths():
+    names = [r.name for r in expand_study(_study("thin_head"))]
+    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", "mask") for s in (0, 1, 2)]
+    runs = _runs("thin_head", only=("fork-full-s0", "fork-mask-s0", "knife-mask-s0"))
+    depth = _runs("thin_depth", only=("fork-full-s0",))
+    assert runs["fork-full-s0"] == depth["fork-full-s0"]
+    assert runs["fork-full-s0"]["model"]["mask_attention"] == "none"
+    for obj in ("fork", "knife"):
+        cfg = runs[f"{obj}-mask-s0"]
+        _valid(cfg)
+        assert cfg["model"]["mask_attention"] == "concat"
+    assert config_differences(runs["fork-mask-s0"], runs["fork-full-s0"]) == ["model.mask_attention"]
