@@ -2,6 +2,8 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
 
 from pppkit.geometry import sample_box_views
 from pppkit.pnp import PoseResult, dense_ransac_pnp, ransac_pnp
@@ -147,3 +149,15 @@ def test_dense_ransac_takes_cells_by_predicted_coverage():
     assert not dense_ransac_pnp(nocs, cover, extents, K, roi_center, roi_size, mask_threshold=0.5).success.any()
     with pytest.raises(ValueError, match="mask_threshold"):
         dense_ransac_pnp(nocs, cover, extents, K, roi_center, roi_size, mask_threshold=1.0)
+
+
+@pytest.mark.parametrize("overrides", [[], ["pnp.ransac.usac=magsac", "pnp.ransac.method=sqpnp"]])
+def test_dense_ransac_runs_on_the_configured_settings(overrides, rot_err):
+    with initialize_config_module("pppkit.conf", version_base="1.3"):
+        settings = OmegaConf.to_container(compose("eval", ["ckpt=unused", *overrides]).pnp.ransac)
+    assert settings["usac"] == (None if not overrides else "magsac")
+    nocs, mask, extents, K, roi_center, roi_size, R, _ = box_scene(3, seed=9)
+    res = dense_ransac_pnp(nocs, mask, extents, K, roi_center, roi_size, **settings)
+    assert res.success.all() and rot_err(res.R, R).max() < 0.1
+    with pytest.raises(ValueError, match="usac"):
+        dense_ransac_pnp(nocs, mask, extents, K, roi_center, roi_size, **{**settings, "usac": "lmeds"})

@@ -10,3 +10,4 @@ ransac:                # classical baseline: OpenCV RANSAC-PnP on the predicted 
   confidence: 0.99
   method: epnp
   refine_lm: true
+  usac: null             # null: classic RANSAC; or an OpenCV USAC estimator (magsac, accurate, prosac, ...)
