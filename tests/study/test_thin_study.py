@@ -184,29 +184,29 @@ def test_thin_translation_changes_only_the_translation_fit_weight_and_its_full_r
             assert cfg["loss"]["translation_fit"]["weight"] == weight
 
 
-def test_thin_depth_changes_only_the_depth_error_and_its_full_runs_are_thin_translations():
-    names = [r.name for r in expand_study(_study("thin_depth"))]
-    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", "relz") for s in (0, 1, 2)]
-    runs = _runs("thin_depth", only=("fork-full-s0", "fork-relz-s0", "knife-relz-s0"))
-    translation = _runs("thin_translation", only=("fork-full-s0",))
-    assert runs["fork-full-s0"] == translation["fork-full-s0"]
-    assert runs["fork-full-s0"]["loss"]["pose"]["depth"] == "absolute"
-    for obj in ("fork", "knife"):
-        cfg = runs[f"{obj}-relz-s0"]
-        _valid(cfg)
-        assert cfg["loss"]["pose"]["depth"] == "relative"
-    assert config_differences(runs["fork-relz-s0"], runs["fork-full-s0"]) == ["loss.pose.depth"]
+@pytest.mark.parametrize(
+    "study, variant, source, key, value",
+    [
+        ("thin_depth", "relz", "thin_translation", ("loss", "pose", "depth"), "relative"),
+        ("thin_head", "mask", "thin_depth", ("model", "mask_attention"), "concat"),
+    ],
+)
+def test_a_one_change_study_changes_only_its_key_and_its_full_runs_are_an_earlier_studys(
+    study, variant, source, key, value
+):
+    names = [r.name for r in expand_study(_study(study))]
+    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", variant) for s in (0, 1, 2)]
+    runs = _runs(study, only=("fork-full-s0", f"fork-{variant}-s0", f"knife-{variant}-s0"))
+    assert runs["fork-full-s0"] == _runs(source, only=("fork-full-s0",))["fork-full-s0"]
 
+    def at(cfg: dict) -> object:
+        for part in key:
+            cfg = cfg[part]
+        return cfg
 
-def test_thin_head_changes_only_the_heads_mask_input_and_its_full_runs_are_thin_depths():
-    names = [r.name for r in expand_study(_study("thin_head"))]
-    assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", "mask") for s in (0, 1, 2)]
-    runs = _runs("thin_head", only=("fork-full-s0", "fork-mask-s0", "knife-mask-s0"))
-    depth = _runs("thin_depth", only=("fork-full-s0",))
-    assert runs["fork-full-s0"] == depth["fork-full-s0"]
-    assert runs["fork-full-s0"]["model"]["mask_attention"] == "none"
+    assert at(runs["fork-full-s0"]) != value
     for obj in ("fork", "knife"):
-        cfg = runs[f"{obj}-mask-s0"]
+        cfg = runs[f"{obj}-{variant}-s0"]
         _valid(cfg)
-        assert cfg["model"]["mask_attention"] == "concat"
-    assert config_differences(runs["fork-mask-s0"], runs["fork-full-s0"]) == ["model.mask_attention"]
+        assert at(cfg) == value
+    assert config_differences(runs[f"fork-{variant}-s0"], runs["fork-full-s0"]) == [".".join(key)]
