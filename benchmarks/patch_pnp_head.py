@@ -9,10 +9,13 @@ coordinates of a rendered dataset's training ROIs (the demo's zoom-in; ``--size`
 reports the median allocentric rotation error (symmetry aware, degrees) on held-out ROIs (the
 last training ROIs beyond ``--train-rois`` plus the validation split) every 200 steps, and the
 mean absolute SITE error and the median relative depth error (``depth_rel_err_median``,
-``|δ̂z − δz| / δz``, the decoded depth's) at the end. Every variant runs in the same process from the same seed
-on the same ROIs; ``reference`` is the size's own head with the paper's loss weights,
-``wide_w_rot_3`` the head and rotation weight ``experiment=demo`` trains (at its Patch-PnP lr, a
-quarter of 2e-3), and ``ratio`` is each variant's final error over the reference's.
+``|δ̂z − δz| / δz``, the decoded depth's; ``depth_rel_err_median_train`` on the training ROIs) at
+the end. Every variant runs in the same process from the same seed on the same ROIs;
+``reference`` is the size's own head with the paper's loss weights, ``wide_w_rot_3`` the head and
+rotation weight ``experiment=demo`` trains (at its Patch-PnP lr, a quarter of 2e-3),
+``wide_w_rot_3_mask`` the same head reading the ground-truth coverage mask as a ninth channel (as
+``model.mask_attention=concat`` reads the predicted one), and ``ratio`` is each variant's final
+error over the reference's.
 ``--extra-train-frames`` adds a dataset's training-only frames (``data.extra_train_frames``).
 
 Usage: ``python benchmarks/patch_pnp_head.py [--root data_cache/demo] [--objects teapot] [--steps 600]
@@ -60,7 +63,10 @@ VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any], float]] = {
     "wide_w_rot_3_w_z_10": (WIDE, {"w_rot": 3.0, "w_z": 10.0}, 5e-4),
     "wide_w_rot_3_w_t_10": (WIDE, {"w_rot": 3.0, "w_center": 10.0, "w_z": 10.0}, 5e-4),
     "wide_w_rot_3_relz": (WIDE, {"w_rot": 3.0, "depth": "relative"}, 5e-4),
+    "wide_w_rot_3_mask": (WIDE, {"w_rot": 3.0}, 5e-4),
 }
+#: variants whose head also reads the ground-truth coverage mask (``model.mask_attention=concat``)
+MASK_INPUT = frozenset({"wide_w_rot_3_mask"})
 
 
 def collect(loader: Any) -> dict[str, torch.Tensor]:
@@ -72,9 +78,15 @@ def collect(loader: Any) -> dict[str, torch.Tensor]:
     return {k: torch.cat(v) for k, v in parts.items()}
 
 
-def head_input(rois: Mapping[str, torch.Tensor]) -> torch.Tensor:
-    """Patch-PnP's input from ground truth: ``cat(NOCS, normals, coords2d)`` (B, 8, s, s)."""
-    return torch.cat([rois["nocs"], rois["normals"], rois["coords2d"]], dim=1)
+def head_input(rois: Mapping[str, torch.Tensor], with_mask: bool = False) -> torch.Tensor:
+    """Patch-PnP's input from ground truth: ``cat(NOCS, normals, coords2d)`` (B, 8, s, s), with the mask before coords2d (B, 9, s, s)."""
+    maps = [rois["nocs"], rois["normals"], *([rois["mask"]] if with_mask else []), rois["coords2d"]]
+    return torch.cat(maps, dim=1)
+
+
+def depth_rel_err_median(pred_site: torch.Tensor, site: torch.Tensor) -> float:
+    """Median of ``|δ̂z − δz| / δz = |t̂_z − t_z| / t_z``: the decoded depth's relative error, whatever the ROI's zoom."""
+    return round(float(((pred_site[:, 2] - site[:, 2]).abs() / site[:, 2]).median()), 4)
 
 
 def train_head(
@@ -86,10 +98,11 @@ def train_head(
     lr: float,
     steps: int,
     seed: int,
+    with_mask: bool = False,
 ) -> dict[str, Any]:
     """Train one head of ``size`` (a ``conf/model/size`` node); its held-out rotation error curve (every 200 steps) and final SITE error."""
     torch.manual_seed(seed)
-    head = PatchPnP(in_channels=8, in_size=size["out_size"], **{**size["pnp"], **head_kwargs})
+    head = PatchPnP(in_channels=8 + with_mask, in_size=size["out_size"], **{**size["pnp"], **head_kwargs})
     loss_fn = PoseLoss(**loss_kwargs)
     opt = torch.optim.AdamW(head.parameters(), lr=lr, weight_decay=1e-2)
     sched = warmup_cosine(opt, steps, warmup_steps=50, min_factor=0.01)
@@ -100,7 +113,7 @@ def train_head(
     for step in range(steps):
         idx = torch.randint(0, n, (16,), generator=draw)
         b = {k: v[idx] for k, v in train.items()}
-        out = head(head_input(b), b["extents"])
+        out = head(head_input(b, with_mask), b["extents"])
         loss, _ = loss_fn(out.R_allo, b["R_allo"], out.site, b["site"], b["points"], b["extents"], b["sym_R"])
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -109,15 +122,18 @@ def train_head(
         if (step + 1) % 200 == 0 or step + 1 == steps:
             head.eval()
             with torch.no_grad():
-                pred = head(head_input(held), held["extents"])
+                pred = head(head_input(held, with_mask), held["extents"])
             head.train()
             curve.append(round(float(rotation_error(pred.R_allo, held["R_allo"], sym_R=held["sym_R"]).median()), 2))
-    site = (pred.site - held["site"]).abs()
+    head.eval()
+    with torch.no_grad():
+        fitted = head(head_input(train, with_mask), train["extents"])
     return {
         "rot_median_deg": curve,
-        "site_abs_err": [round(float(v), 4) for v in site.mean(0)],
-        # |δẑ − δz| / δz = |t̂_z − t_z| / t_z: the depth's relative error, whatever the ROI's zoom
-        "depth_rel_err_median": round(float((site[:, 2] / held["site"][:, 2]).median()), 4),
+        "site_abs_err": [round(float(v), 4) for v in (pred.site - held["site"]).abs().mean(0)],
+        "depth_rel_err_median": depth_rel_err_median(pred.site, held["site"]),
+        # the same on the ROIs it trained on: how far the held-out error is a generalisation gap
+        "depth_rel_err_median_train": depth_rel_err_median(fitted.site, train["site"]),
         "train_s": round(time.perf_counter() - start, 1),
     }
 
@@ -160,7 +176,10 @@ def main() -> None:
     results: dict[str, Any] = {}
     for name in args.variants:
         head_kwargs, loss_kwargs, lr = VARIANTS[name]
-        runs = [train_head(train, held, size, head_kwargs, loss_kwargs, lr, args.steps, seed) for seed in args.seeds]
+        runs = [
+            train_head(train, held, size, head_kwargs, loss_kwargs, lr, args.steps, seed, name in MASK_INPUT)
+            for seed in args.seeds
+        ]
         results[name] = {
             "head": head_kwargs,
             "loss": loss_kwargs,
