@@ -16,8 +16,8 @@ classic RANSAC, or an OpenCV USAC variant such as ``magsac``) add the solver to 
 default the grid keeps the configured one.
 
 Usage: ``python benchmarks/ransac_params.py CKPT [CKPT ...] [--mask-thresholds 0.2 0.3 0.4 0.5]
-[--reproj-thresholds 2 3 6 10] [--methods epnp sqpnp] [--usac none magsac] [--threads 2]`` (the network's pass over the test ROIs dominates:
-about 25 ms per ROI at the demo size on 2 cores).
+[--reproj-thresholds 2 3 6 10] [--methods epnp sqpnp] [--usac none magsac] [--threads 2]`` (the
+network's pass over the test ROIs dominates: about 25 ms per ROI at the demo size on 2 cores).
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ def main() -> None:
 
     default = default_ransac()
     methods = args.methods or [default["method"]]
-    usacs = [None if u == "none" else u for u in args.usac] if args.usac else [default.get("usac")]
+    usacs = [None if u == "none" else u for u in args.usac] if args.usac else [default["usac"]]
     grid = {
         setting_name(m, r, method, usac, len(methods) > 1, len(usacs) > 1): {
             **default,
@@ -164,8 +164,8 @@ def main() -> None:
         json.dumps(
             {
                 "benchmark": "ransac_params",
-                "default": {k: default.get(k) for k in CHOSEN_KEYS},
-                "chosen": {k: grid[chosen].get(k) for k in CHOSEN_KEYS},
+                "default": {k: default[k] for k in CHOSEN_KEYS},
+                "chosen": {k: grid[chosen][k] for k in CHOSEN_KEYS},
                 "val": val,
                 "test": {os.path.relpath(path): figures for path, figures in test.items()},
                 "test_pooled": pooled,
