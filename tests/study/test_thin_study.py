@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import functools
+import operator
+
 import pytest
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
@@ -185,28 +188,22 @@ def test_thin_translation_changes_only_the_translation_fit_weight_and_its_full_r
 
 
 @pytest.mark.parametrize(
-    "study, variant, source, key, value",
+    "study, variant, source, key, full_value, value",
     [
-        ("thin_depth", "relz", "thin_translation", ("loss", "pose", "depth"), "relative"),
-        ("thin_head", "mask", "thin_depth", ("model", "mask_attention"), "concat"),
+        ("thin_depth", "relz", "thin_translation", ("loss", "pose", "depth"), "absolute", "relative"),
+        ("thin_head", "mask", "thin_depth", ("model", "mask_attention"), "none", "concat"),
     ],
 )
 def test_a_one_change_study_changes_only_its_key_and_its_full_runs_are_an_earlier_studys(
-    study, variant, source, key, value
+    study, variant, source, key, full_value, value
 ):
     names = [r.name for r in expand_study(_study(study))]
     assert names == [f"{o}-{v}-s{s}" for o in ("fork", "knife") for v in ("full", variant) for s in (0, 1, 2)]
     runs = _runs(study, only=("fork-full-s0", f"fork-{variant}-s0", f"knife-{variant}-s0"))
     assert runs["fork-full-s0"] == _runs(source, only=("fork-full-s0",))["fork-full-s0"]
-
-    def at(cfg: dict) -> object:
-        for part in key:
-            cfg = cfg[part]
-        return cfg
-
-    assert at(runs["fork-full-s0"]) != value
+    assert functools.reduce(operator.getitem, key, runs["fork-full-s0"]) == full_value
     for obj in ("fork", "knife"):
         cfg = runs[f"{obj}-{variant}-s0"]
         _valid(cfg)
-        assert at(cfg) == value
+        assert functools.reduce(operator.getitem, key, cfg) == value
     assert config_differences(runs[f"fork-{variant}-s0"], runs["fork-full-s0"]) == [".".join(key)]
